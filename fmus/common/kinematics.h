@@ -1,0 +1,141 @@
+/* Kinematic maps of the telescopic excavator: forward and inverse kinematics in the paper's D-H
+ * form, the actuator <-> joint maps (boom and arm by the law of cosines, telescopic linear,
+ * bucket through the four-bar) with their analytic derivatives, and limit checks.
+ *
+ * Pure functions over an exc_geometry; no globals, no allocation. Shared by the FMUs and, through
+ * ctypes, by the Python side (cosim.kinematics), so planning and simulation run the same code.
+ *
+ * Vectors, in this order everywhere:
+ *   q    joint vector   (theta1 swing, theta2 boom, theta3 arm, a3 arm length, theta4 bucket)
+ *   act  actuator vector (swing angle, boom, arm, tele, bucket cylinder lengths pin to pin)
+ *   pose tip pose        (x, y, z, pitch) in the world frame; pitch = theta2 + theta3 + theta4
+ * Units: m and rad. Frames and signs: scenarios/machine.toml [frames].
+ */
+#ifndef EXC_KINEMATICS_H
+#define EXC_KINEMATICS_H
+
+#include <stddef.h>
+
+#if defined(EXC_KINEMATICS_SHARED)
+#define EXC_API __attribute__((visibility("default")))
+#else
+#define EXC_API
+#endif
+
+enum { EXC_Q_THETA1 = 0, EXC_Q_THETA2, EXC_Q_THETA3, EXC_Q_A3, EXC_Q_THETA4, EXC_NQ };
+enum { EXC_SWING = 0, EXC_BOOM, EXC_ARM, EXC_TELE, EXC_BUCKET, EXC_NACT };
+
+/* What a map or a check found out of range. Codes 1..5 are the joints in q order, 6..9 the
+ * cylinder lengths in act order (boom..bucket); the rest are geometric failures. */
+typedef enum {
+    EXC_OK = 0,
+    EXC_QTY_THETA1 = 1,
+    EXC_QTY_THETA2,
+    EXC_QTY_THETA3,
+    EXC_QTY_A3,
+    EXC_QTY_THETA4,
+    EXC_QTY_LEN_BOOM,
+    EXC_QTY_LEN_ARM,
+    EXC_QTY_LEN_TELE,
+    EXC_QTY_LEN_BUCKET,
+    EXC_QTY_REACH,       /* distance from the boom foot pin C to the bucket pin G */
+    EXC_QTY_SWING_AXIS,  /* tip on the swing axis: theta1 undefined */
+    EXC_QTY_FOURBAR,     /* bucket four-bar cannot be assembled */
+    EXC_QTY_GEOMETRY,    /* inconsistent machine geometry */
+    EXC_QTY_COUNT
+} exc_quantity;
+
+/* Tolerance of the limit checks (m or rad): round-off at a stroke end is not a violation. */
+#define EXC_LIMIT_TOL 1e-9
+
+typedef struct {
+    int quantity;  /* exc_quantity */
+    double value;  /* the value found */
+    double lo, hi; /* the allowed range */
+} exc_violation;
+
+typedef struct {
+    double x, z;
+} exc_vec2;
+
+/* A cylinder's hinge triangle: a fixed pin and a moving pin at distances r_fixed and r_moving from
+ * the joint; the angle between them is phi = sign * (joint + offset), in (0, pi) over the range. */
+typedef struct {
+    double r_fixed, r_moving, offset, sign;
+} exc_hinge_triangle;
+
+typedef struct {
+    /* From the machine file. */
+    double d1, a1, a2, a3_retracted, a4;
+    double joint_min[EXC_NQ], joint_max[EXC_NQ];
+    double len_min[EXC_NACT], stroke[EXC_NACT]; /* swing: unused (its range is theta1's) */
+    exc_vec2 A_in_upper, B_in_boom, D_in_boom, E_in_outer_arm;
+    exc_vec2 H_in_inner_arm, K_in_inner_arm, L_in_bucket;
+    double rocker_KJ, link_JL;
+    double fourbar_side_J, fourbar_side_L;
+    /* Derived by exc_geometry_derive. */
+    exc_hinge_triangle boom, arm;
+    double bucket_GL, bucket_L_angle; /* link pin L in the bucket frame, polar */
+    double fourbar_side_J_of_KL;      /* the branch seen from theta4: side of J on K->L */
+} exc_geometry;
+
+/* The machine compiled in from scenarios/machine.toml, derived and ready to use. */
+EXC_API int exc_geometry_default(exc_geometry *g);
+/* Recompute the derived members after the machine-file members were changed. Returns EXC_OK or
+ * EXC_QTY_GEOMETRY (an impossible geometry: the hinge triangles or the four-bar do not work over
+ * the strokes). */
+EXC_API int exc_geometry_derive(exc_geometry *g);
+
+/* The machine-file members by their dotted key in scenarios/machine.toml (SI units). */
+EXC_API size_t exc_geometry_param_count(void);
+EXC_API const char *exc_geometry_param_name(size_t index);
+EXC_API double exc_geometry_param_get(const exc_geometry *g, size_t index);
+EXC_API void exc_geometry_param_set(exc_geometry *g, size_t index, double value);
+EXC_API size_t exc_geometry_size(void);
+
+/* Allowed ranges, including the derived ones (a3 and theta4 from the strokes). */
+EXC_API void exc_joint_limits(const exc_geometry *g, double lo[EXC_NQ], double hi[EXC_NQ]);
+EXC_API void exc_actuator_limits(const exc_geometry *g, double lo[EXC_NACT], double hi[EXC_NACT]);
+
+EXC_API const char *exc_quantity_name(int quantity);
+EXC_API const char *exc_quantity_unit(int quantity);
+
+/* Tip pose from joints (the paper's D-H product). Never fails. */
+EXC_API void exc_forward(const exc_geometry *g, const double q[EXC_NQ], double pose[4]);
+/* d pose / d q, row-major 4 x 5. */
+EXC_API void exc_forward_jacobian(const exc_geometry *g, const double q[EXC_NQ], double jac[4 * EXC_NQ]);
+/* Closed-form inverse kinematics for a tip pose and a given arm length a3 (arm folded in,
+ * theta3 < 0). Returns EXC_OK, EXC_QTY_SWING_AXIS or EXC_QTY_REACH (with the violation filled).
+ * Joint limits are not checked here: see exc_check_joints. */
+EXC_API int exc_inverse(const exc_geometry *g, const double pose[4], double a3, double q[EXC_NQ],
+                        exc_violation *why);
+
+/* Actuators from joints and back. Return EXC_OK or EXC_QTY_FOURBAR (or EXC_QTY_GEOMETRY for a
+ * hinge triangle that cannot close); limits are not checked. */
+EXC_API int exc_joints_to_actuators(const exc_geometry *g, const double q[EXC_NQ], double act[EXC_NACT],
+                                    exc_violation *why);
+EXC_API int exc_actuators_to_joints(const exc_geometry *g, const double act[EXC_NACT], double q[EXC_NQ],
+                                    exc_violation *why);
+/* d act_i / d q_i: the actuator Jacobian is diagonal (each cylinder moves one joint). */
+EXC_API int exc_actuator_derivatives(const exc_geometry *g, const double q[EXC_NQ], double dact_dq[EXC_NACT],
+                                     exc_violation *why);
+
+/* Limit checks: EXC_OK, or the first quantity out of range (q order, act order). */
+EXC_API int exc_check_joints(const exc_geometry *g, const double q[EXC_NQ], exc_violation *why);
+EXC_API int exc_check_actuators(const exc_geometry *g, const double act[EXC_NACT], exc_violation *why);
+
+/* Batch forms for the Python side: n poses, row-major arrays. They stop at the first failure and
+ * return its index in *failed_index (n when all succeed); checked forms also check the limits of
+ * what goes in and what comes out. */
+EXC_API void exc_forward_n(const exc_geometry *g, size_t n, const double *q, double *pose);
+EXC_API void exc_forward_jacobian_n(const exc_geometry *g, size_t n, const double *q, double *jac);
+EXC_API int exc_inverse_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
+                          size_t *failed_index, exc_violation *why);
+EXC_API int exc_joints_to_actuators_n(const exc_geometry *g, size_t n, const double *q, double *act,
+                                      size_t *failed_index, exc_violation *why);
+EXC_API int exc_actuators_to_joints_n(const exc_geometry *g, size_t n, const double *act, double *q,
+                                      size_t *failed_index, exc_violation *why);
+EXC_API int exc_actuator_derivatives_n(const exc_geometry *g, size_t n, const double *q, double *dact_dq,
+                                       size_t *failed_index, exc_violation *why);
+
+#endif
