@@ -21,6 +21,8 @@ from .project import kinematics_library
 
 N_JOINTS = 5
 N_ACTUATORS = 5
+# exc_attachment_pins order: pins in the attachment plane (r, z) of the upper frame
+PINS = ("C", "A", "B", "D", "E", "F", "G", "H", "K", "J", "L", "tip")
 _ANGLE_QUANTITIES = {1, 2, 3, 5}  # theta1, theta2, theta3, theta4 (exc_quantity codes)
 
 
@@ -34,7 +36,8 @@ class Pose(NamedTuple):
 class KinematicsError(ValueError):
     """A quantity out of its allowed range; index is the pose in a batch (None for one pose)."""
 
-    def __init__(self, quantity: str, value: float, lo: float, hi: float, is_angle: bool, index: int | None):
+    def __init__(self, quantity: str, value: float, lo: float, hi: float, is_angle: bool,
+                 index: int | tuple[int, ...] | None):
         self.quantity, self.value, self.lo, self.hi, self.index = quantity, value, lo, hi, index
         if is_angle:
             shown = f"{math.degrees(value):.6g} deg is outside [{math.degrees(lo):.6g}, {math.degrees(hi):.6g}] deg"
@@ -55,7 +58,7 @@ _STATUS_SIGNATURE = [ctypes.c_void_p, _SIZE, _DOUBLES, _DOUBLES, ctypes.POINTER(
 
 def _declare(lib: ctypes.CDLL) -> None:
     lib.exc_geometry_size.restype = _SIZE
-    lib.exc_geometry_default.argtypes = [ctypes.c_void_p]
+    lib.exc_geometry_default.argtypes = [ctypes.c_void_p, ctypes.POINTER(_Violation)]
     lib.exc_geometry_param_count.restype = _SIZE
     lib.exc_geometry_param_name.argtypes = [_SIZE]
     lib.exc_geometry_param_name.restype = ctypes.c_char_p
@@ -70,6 +73,10 @@ def _declare(lib: ctypes.CDLL) -> None:
     for name in ("exc_joints_to_actuators_n", "exc_actuators_to_joints_n", "exc_actuator_derivatives_n"):
         getattr(lib, name).argtypes = _STATUS_SIGNATURE
     lib.exc_inverse_n.argtypes = _STATUS_SIGNATURE[:3] + [_DOUBLES] + _STATUS_SIGNATURE[3:]
+    lib.exc_inverse_status_n.argtypes = [ctypes.c_void_p, _SIZE, _DOUBLES, _DOUBLES, _DOUBLES, _DOUBLES,
+                                         np.ctypeslib.ndpointer(dtype=np.intc, flags="C_CONTIGUOUS")]
+    lib.exc_inverse_status_n.restype = None
+    lib.exc_attachment_pins.argtypes = [ctypes.c_void_p, _DOUBLES, _DOUBLES, ctypes.POINTER(_Violation)]
 
 
 def _rows(values: ArrayLike, width: int, what: str) -> tuple[NDArray[np.float64], tuple[int, ...]]:
@@ -87,10 +94,13 @@ class Kinematics:
         self._lib = ctypes.CDLL(str(library or kinematics_library()))
         _declare(self._lib)
         self._geometry = ctypes.create_string_buffer(self._lib.exc_geometry_size())
-        status = self._lib.exc_geometry_default(self._geometry)
-        if status != 0:
-            raise ValueError("the machine geometry compiled into the kinematics library is inconsistent "
-                             "(hinge triangles or bucket four-bar do not work over the strokes)")
+        why = _Violation()
+        if self._lib.exc_geometry_default(self._geometry, ctypes.byref(why)) != 0:
+            try:
+                self._raise(why, None)
+            except KinematicsError as error:
+                raise ValueError(f"the machine geometry compiled into the kinematics library is inconsistent: {error}"
+                                 ) from None
 
     # -- what the library was built with --------------------------------------------------------
     def parameters(self) -> dict[str, float]:
@@ -124,12 +134,34 @@ class Kinematics:
         self._lib.exc_forward_jacobian_n(self._geometry, len(rows), rows, jac)
         return jac.reshape(shape + (4, N_JOINTS))
 
+    def inverse_feasible(self, x: ArrayLike, y: ArrayLike, z: ArrayLike, pitch: ArrayLike, a3: ArrayLike
+                         ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
+        """Like inverse, for scanning: (q, actuators, feasible), with no error for infeasible poses."""
+        poses, arm, shape = self._pose_rows(x, y, z, pitch, a3)
+        q, act = np.empty((len(poses), N_JOINTS)), np.empty((len(poses), N_ACTUATORS))
+        status = np.empty(len(poses), dtype=np.intc)
+        self._lib.exc_inverse_status_n(self._geometry, len(poses), poses, arm, q, act, status)
+        return q.reshape(shape + (N_JOINTS,)), act.reshape(shape + (N_ACTUATORS,)), (status == 0).reshape(shape)
+
+    def pins(self, q: ArrayLike) -> dict[str, NDArray[np.float64]]:
+        """The attachment's pins (r, z) in the upper frame for one pose, by name (see PINS)."""
+        rows, shape = _rows(q, N_JOINTS, "q")
+        if shape:
+            raise ValueError("pins takes one pose")
+        rz, why = np.empty(2 * len(PINS)), _Violation()
+        if self._lib.exc_attachment_pins(self._geometry, rows[0], rz, ctypes.byref(why)) != 0:
+            self._raise(why, None)
+        return {name: rz[2 * i:2 * i + 2] for i, name in enumerate(PINS)}
+
+    @staticmethod
+    def _pose_rows(*columns_in: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], tuple[int, ...]]:
+        columns = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in columns_in))
+        poses = np.ascontiguousarray(np.stack([c.ravel() for c in columns[:4]], axis=-1))
+        return poses, np.ascontiguousarray(columns[4].ravel()), columns[0].shape
+
     def inverse(self, x: ArrayLike, y: ArrayLike, z: ArrayLike, pitch: ArrayLike, a3: ArrayLike) -> NDArray[np.float64]:
         """Joints for a tip pose with the arm length a3 held (the paper's closed form)."""
-        columns = np.broadcast_arrays(*(np.asarray(v, dtype=np.float64) for v in (x, y, z, pitch, a3)))
-        shape = columns[0].shape
-        poses = np.ascontiguousarray(np.stack([c.ravel() for c in columns[:4]], axis=-1))
-        arm = np.ascontiguousarray(columns[4].ravel())
+        poses, arm, shape = self._pose_rows(x, y, z, pitch, a3)
         q = np.empty((len(poses), N_JOINTS))
         self._call("exc_inverse_n", poses, q, shape, extra=arm)
         return q.reshape(shape + (N_JOINTS,))
@@ -158,10 +190,15 @@ class Kinematics:
         args = (rows,) if extra is None else (rows, extra)
         status = getattr(self._lib, function)(self._geometry, len(rows), *args, out, ctypes.byref(failed), ctypes.byref(why))
         if status != 0:
-            index = np.unravel_index(failed.value, shape) if shape else None
-            index = None if index is None else (int(index[0]) if len(index) == 1 else tuple(int(i) for i in index))
-            raise KinematicsError(self._lib.exc_quantity_name(why.quantity).decode(), why.value, why.lo, why.hi,
-                                  why.quantity in _ANGLE_QUANTITIES, index)
+            index = None
+            if shape:
+                flat = np.unravel_index(failed.value, shape)
+                index = int(flat[0]) if len(flat) == 1 else tuple(int(i) for i in flat)
+            self._raise(why, index)
+
+    def _raise(self, why: _Violation, index: int | tuple[int, ...] | None) -> None:
+        raise KinematicsError(self._lib.exc_quantity_name(why.quantity).decode(), why.value, why.lo, why.hi,
+                              why.quantity in _ANGLE_QUANTITIES, index)
 
 
 @lru_cache(maxsize=1)

@@ -108,13 +108,13 @@ void exc_geometry_param_set(exc_geometry *g, size_t index, double value)
     }
 }
 
-int exc_geometry_default(exc_geometry *g)
+int exc_geometry_default(exc_geometry *g, exc_violation *why)
 {
     size_t i;
     for (i = 0; i < PARAM_COUNT; i++) {
         exc_geometry_param_set(g, i, params[i].file_value * params[i].scale);
     }
-    return exc_geometry_derive(g);
+    return exc_geometry_derive(g, why);
 }
 
 /* ---- building blocks ------------------------------------------------------------------------- */
@@ -224,7 +224,7 @@ static int bucket_derivative(const exc_geometry *g, double theta4, double *dlen)
     return 1;
 }
 
-int exc_geometry_derive(exc_geometry *g)
+int exc_geometry_derive(exc_geometry *g, exc_violation *why)
 {
     const exc_vec2 C = {g->a1, g->d1}, F = {g->a2, 0.0};
     const exc_vec2 F_to_D = sub(g->D_in_boom, F);
@@ -238,7 +238,18 @@ int exc_geometry_derive(exc_geometry *g)
     if (!hinge_triangle(sub(g->A_in_upper, C), g->B_in_boom, g->joint_min[EXC_Q_THETA2], g->joint_max[EXC_Q_THETA2],
                         &g->boom) ||
         !hinge_triangle(F_to_D, g->E_in_outer_arm, g->joint_min[EXC_Q_THETA3], g->joint_max[EXC_Q_THETA3], &g->arm)) {
-        return EXC_QTY_GEOMETRY;
+        return fail(why, EXC_QTY_GEOMETRY, 0.0, 0.0, 0.0);
+    }
+    for (i = 0; i < 2; i++) {
+        /* every length of the stroke must be a pose inside the joint limits */
+        const exc_hinge_triangle *t = i == 0 ? &g->boom : &g->arm;
+        int joint = EXC_Q_THETA2 + i, cylinder = EXC_BOOM + i, end;
+        for (end = 0; end < 2; end++) {
+            double len = g->len_min[cylinder] + end * g->stroke[cylinder], angle = NAN;
+            if (!triangle_joint(t, len, &angle) || angle < g->joint_min[joint] || angle > g->joint_max[joint]) {
+                return fail(why, EXC_QTY_THETA1 + joint, angle, g->joint_min[joint], g->joint_max[joint]);
+            }
+        }
     }
     g->bucket_GL = norm(g->L_in_bucket);
     g->bucket_L_angle = polar_angle(g->L_in_bucket);
@@ -247,7 +258,7 @@ int exc_geometry_derive(exc_geometry *g)
      * must assemble, keep that side and map monotonically (extension curls the bucket), or the
      * maps would not be inverses of each other. */
     if (!bucket_from_length(g, 0.5 * (len_lo + len_hi), &theta4, &J, &L)) {
-        return EXC_QTY_GEOMETRY;
+        return fail(why, EXC_QTY_GEOMETRY, len_lo, len_lo, len_hi);
     }
     g->fourbar_side_J_of_KL = cross(sub(L, g->K_in_inner_arm), sub(J, g->K_in_inner_arm)) >= 0.0 ? 1.0 : -1.0;
     for (i = 0; i <= steps; i++) {
@@ -255,7 +266,7 @@ int exc_geometry_derive(exc_geometry *g)
         if (!bucket_from_length(g, len, &theta4, &J, &L) ||
             cross(sub(L, g->K_in_inner_arm), sub(J, g->K_in_inner_arm)) * g->fourbar_side_J_of_KL <= 0.0 ||
             (i > 0 && theta4 >= previous)) {
-            return EXC_QTY_GEOMETRY;
+            return fail(why, EXC_QTY_FOURBAR, len, len_lo, len_hi);
         }
         if (i == 0) {
             g->joint_max[EXC_Q_THETA4] = theta4;
@@ -423,6 +434,39 @@ int exc_actuator_derivatives(const exc_geometry *g, const double q[EXC_NQ], doub
     return EXC_OK;
 }
 
+static exc_vec2 place(exc_vec2 origin, double angle, exc_vec2 local)
+{
+    double c = cos(angle), s = sin(angle);
+    return (exc_vec2){origin.x + c * local.x - s * local.z, origin.z + s * local.x + c * local.z};
+}
+
+int exc_attachment_pins(const exc_geometry *g, const double q[EXC_NQ], double rz[2 * EXC_NPINS], exc_violation *why)
+{
+    double boom = q[EXC_Q_THETA2], arm = boom + q[EXC_Q_THETA3], bucket = arm + q[EXC_Q_THETA4], len;
+    exc_vec2 pins[EXC_NPINS], J, L;
+    int i;
+    if (!bucket_from_angle(g, q[EXC_Q_THETA4], &len, &J, &L)) {
+        return fail(why, EXC_QTY_FOURBAR, q[EXC_Q_THETA4], g->joint_min[EXC_Q_THETA4], g->joint_max[EXC_Q_THETA4]);
+    }
+    pins[EXC_PIN_C] = (exc_vec2){g->a1, g->d1};
+    pins[EXC_PIN_A] = g->A_in_upper;
+    pins[EXC_PIN_B] = place(pins[EXC_PIN_C], boom, g->B_in_boom);
+    pins[EXC_PIN_D] = place(pins[EXC_PIN_C], boom, g->D_in_boom);
+    pins[EXC_PIN_F] = place(pins[EXC_PIN_C], boom, (exc_vec2){g->a2, 0.0});
+    pins[EXC_PIN_E] = place(pins[EXC_PIN_F], arm, g->E_in_outer_arm);
+    pins[EXC_PIN_G] = place(pins[EXC_PIN_F], arm, (exc_vec2){q[EXC_Q_A3], 0.0});
+    pins[EXC_PIN_H] = place(pins[EXC_PIN_G], arm, g->H_in_inner_arm);
+    pins[EXC_PIN_K] = place(pins[EXC_PIN_G], arm, g->K_in_inner_arm);
+    pins[EXC_PIN_J] = place(pins[EXC_PIN_G], arm, J);
+    pins[EXC_PIN_L] = place(pins[EXC_PIN_G], arm, L);
+    pins[EXC_PIN_TIP] = place(pins[EXC_PIN_G], bucket, (exc_vec2){g->a4, 0.0});
+    for (i = 0; i < EXC_NPINS; i++) {
+        rz[2 * i] = pins[i].x;
+        rz[2 * i + 1] = pins[i].z;
+    }
+    return EXC_OK;
+}
+
 /* ---- limit checks ---------------------------------------------------------------------------- */
 
 static int within(double value, double lo, double hi) { return value >= lo - EXC_LIMIT_TOL && value <= hi + EXC_LIMIT_TOL; }
@@ -471,23 +515,30 @@ void exc_forward_jacobian_n(const exc_geometry *g, size_t n, const double *q, do
     }
 }
 
+/* Inverse kinematics, then the limits of the joints and of the actuators they need. */
+static int inverse_checked(const exc_geometry *g, const double pose[4], double a3, double q[EXC_NQ],
+                           double act[EXC_NACT], exc_violation *why)
+{
+    int status = exc_inverse(g, pose, a3, q, why);
+    if (status == EXC_OK) {
+        status = exc_check_joints(g, q, why);
+    }
+    if (status == EXC_OK) {
+        status = exc_joints_to_actuators(g, q, act, why);
+    }
+    if (status == EXC_OK) {
+        status = exc_check_actuators(g, act, why);
+    }
+    return status;
+}
+
 int exc_inverse_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
                   size_t *failed_index, exc_violation *why)
 {
     size_t i;
     double act[EXC_NACT];
     for (i = 0; i < n; i++) {
-        double *qi = q + EXC_NQ * i;
-        int status = exc_inverse(g, pose + 4 * i, a3[i], qi, why);
-        if (status == EXC_OK) {
-            status = exc_check_joints(g, qi, why);
-        }
-        if (status == EXC_OK) {
-            status = exc_joints_to_actuators(g, qi, act, why);
-        }
-        if (status == EXC_OK) {
-            status = exc_check_actuators(g, act, why);
-        }
+        int status = inverse_checked(g, pose + 4 * i, a3[i], q + EXC_NQ * i, act, why);
         if (status != EXC_OK) {
             *failed_index = i;
             return status;
@@ -495,6 +546,15 @@ int exc_inverse_n(const exc_geometry *g, size_t n, const double *pose, const dou
     }
     *failed_index = n;
     return EXC_OK;
+}
+
+void exc_inverse_status_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
+                          double *act, int *status)
+{
+    size_t i;
+    for (i = 0; i < n; i++) {
+        status[i] = inverse_checked(g, pose + 4 * i, a3[i], q + EXC_NQ * i, act + EXC_NACT * i, NULL);
+    }
 }
 
 int exc_joints_to_actuators_n(const exc_geometry *g, size_t n, const double *q, double *act, size_t *failed_index,

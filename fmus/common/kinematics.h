@@ -80,11 +80,11 @@ typedef struct {
 } exc_geometry;
 
 /* The machine compiled in from scenarios/machine.toml, derived and ready to use. */
-EXC_API int exc_geometry_default(exc_geometry *g);
-/* Recompute the derived members after the machine-file members were changed. Returns EXC_OK or
- * EXC_QTY_GEOMETRY (an impossible geometry: the hinge triangles or the four-bar do not work over
- * the strokes). */
-EXC_API int exc_geometry_derive(exc_geometry *g);
+EXC_API int exc_geometry_default(exc_geometry *g, exc_violation *why);
+/* Recompute the derived members after the machine-file members were changed. Returns EXC_OK, or
+ * for an impossible geometry: EXC_QTY_GEOMETRY (a hinge triangle or the four-bar does not work
+ * over its range), or the joint whose limits a cylinder stroke maps past. */
+EXC_API int exc_geometry_derive(exc_geometry *g, exc_violation *why);
 
 /* The machine-file members by their dotted key in scenarios/machine.toml (SI units). */
 EXC_API size_t exc_geometry_param_count(void);
@@ -120,6 +120,15 @@ EXC_API int exc_actuators_to_joints(const exc_geometry *g, const double act[EXC_
 EXC_API int exc_actuator_derivatives(const exc_geometry *g, const double q[EXC_NQ], double dact_dq[EXC_NACT],
                                      exc_violation *why);
 
+/* The attachment's pins in the attachment plane (r, z) of the upper frame, for drawing and for the
+ * force geometry. Returns EXC_OK or EXC_QTY_FOURBAR. */
+enum {
+    EXC_PIN_C = 0, EXC_PIN_A, EXC_PIN_B, EXC_PIN_D, EXC_PIN_E, EXC_PIN_F, EXC_PIN_G,
+    EXC_PIN_H, EXC_PIN_K, EXC_PIN_J, EXC_PIN_L, EXC_PIN_TIP, EXC_NPINS
+};
+EXC_API int exc_attachment_pins(const exc_geometry *g, const double q[EXC_NQ], double rz[2 * EXC_NPINS],
+                                exc_violation *why);
+
 /* Limit checks: EXC_OK, or the first quantity out of range (q order, act order). */
 EXC_API int exc_check_joints(const exc_geometry *g, const double q[EXC_NQ], exc_violation *why);
 EXC_API int exc_check_actuators(const exc_geometry *g, const double act[EXC_NACT], exc_violation *why);
@@ -131,6 +140,10 @@ EXC_API void exc_forward_n(const exc_geometry *g, size_t n, const double *q, dou
 EXC_API void exc_forward_jacobian_n(const exc_geometry *g, size_t n, const double *q, double *jac);
 EXC_API int exc_inverse_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
                           size_t *failed_index, exc_violation *why);
+/* Inverse kinematics with every check, for n poses, recording each pose's status (an exc_quantity)
+ * instead of stopping: for scanning which poses are feasible. */
+EXC_API void exc_inverse_status_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
+                                  double *act, int *status);
 EXC_API int exc_joints_to_actuators_n(const exc_geometry *g, size_t n, const double *q, double *act,
                                       size_t *failed_index, exc_violation *why);
 EXC_API int exc_actuators_to_joints_n(const exc_geometry *g, size_t n, const double *act, double *q,

@@ -1,0 +1,87 @@
+"""The `excavator` command."""
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from .project import ROOT, build_dir
+from .schema import InputError
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="excavator", description="Telescopic robotic excavator co-simulation.")
+    commands = parser.add_subparsers(dest="command", required=True)
+    plan = commands.add_parser("plan", help="plan a scenario from kinematics alone: plan.csv and figures")
+    plan.add_argument("scenario", type=Path, help="scenario file (TOML)")
+    plan.add_argument("--out", type=Path, help="output directory (default results/<scenario name>/)")
+    commands.add_parser("build", help="configure and build the C code (kinematics library, FMUs)")
+    args = parser.parse_args(argv)
+    try:
+        if args.command == "plan":
+            return _plan(args.scenario, args.out)
+        return _build()
+    except InputError as error:
+        print(f"excavator: error: {error}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as error:
+        print(f"excavator: error: {error}", file=sys.stderr)
+        return 2
+
+
+def _plan(scenario_file: Path, out: Path | None) -> int:
+    from . import planning, plots
+    from .kinematics import default
+    from .results import output_directory, write_csv, write_json
+    from .scenario import load_scenario
+
+    started = time.perf_counter()
+    scenario = load_scenario(scenario_file)
+    kin = default()
+    plan = planning.plan_scenario(scenario, kin)
+    target = out or ROOT / "results" / scenario.name
+    columns = plan.columns()
+    with output_directory(target) as staging:
+        write_csv(staging / "plan.csv", columns)
+        write_json(staging / "plan.json", {
+            "scenario": str(scenario.path),
+            "name": scenario.name,
+            "description": scenario.description,
+            "pitch": scenario.plan.pitch_mode,
+            "tele_length_m": scenario.plan.tele_length,
+            "sample_time_s": scenario.plan.sample_time,
+            "samples": len(plan.time),
+            "smallest_stroke_margin": dict(zip(("swing", "boom", "arm", "tele", "bucket"), plan.stroke_margin.tolist())),
+            "units": {name: planning.column_units(name) for name in columns},
+        })
+        plots.plan_figures(plan, kin, staging / "figures", scenario.name)
+    _print_plan_summary(scenario.name, plan, target, time.perf_counter() - started)
+    return 0
+
+
+def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
+    from .machine import ACTUATORS
+
+    lo = plan.actuators.min(axis=0)
+    hi = plan.actuators.max(axis=0)
+    print(f"{name}: {len(plan.time)} samples over {plan.time[-1] - plan.time[0]:.2f} s, planned in {seconds:.2f} s")
+    print(f"  {'actuator':<10}{'min':>12}{'max':>12}{'margin to stroke ends':>24}")
+    for i, actuator in enumerate(ACTUATORS):
+        scale, unit = (57.29577951308232, "deg") if i == 0 else (1000.0, "mm")
+        print(f"  {actuator:<10}{lo[i] * scale:>9.1f} {unit:<3}{hi[i] * scale:>8.1f} {unit:<3}"
+              f"{plan.stroke_margin[i] * 100:>20.1f} %")
+    print(f"  wrote {target}/plan.csv, plan.json, figures/")
+
+
+def _build() -> int:
+    build = build_dir()
+    if not (build / "CMakeCache.txt").exists():
+        subprocess.run(["cmake", "-S", str(ROOT / "fmus"), "-B", str(build), f"-DPython3_EXECUTABLE={sys.executable}"],
+                       check=True)
+    return subprocess.run(["cmake", "--build", str(build), "-j", "2"]).returncode
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,103 @@
+"""Figures of a plan: joint angles, cylinder lengths, the tip path in the XZ plane (the paper's
+Figs. 7-9), with the machine drawn at the first and last pose."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .kinematics import Kinematics  # noqa: E402
+from .machine import CYLINDERS  # noqa: E402
+from .planning import Plan  # noqa: E402
+
+JOINT_LABELS = (r"$\theta_1$ swing", r"$\theta_2$ boom", r"$\theta_3$ arm", r"$\theta_4$ bucket")
+# Bodies as chains of pins, for drawing the attachment.
+BODIES = (("C", "B", "D", "F"), ("F", "E", "G"), ("G", "H", "K"), ("K", "J"), ("J", "L"), ("G", "L", "tip"))
+CYLINDER_PINS = (("A", "B"), ("D", "E"), ("H", "J"))
+
+
+def plan_figures(plan: Plan, kin: Kinematics, directory: Path, title: str) -> list[Path]:
+    directory.mkdir(parents=True, exist_ok=True)
+    return [
+        _joint_angles(plan, directory / "joint_angles.png", title),
+        _cylinder_lengths(plan, kin, directory / "cylinder_lengths.png", title),
+        _tip_path(plan, kin, directory / "tip_path_xz.png", title),
+    ]
+
+
+def _keypoint_lines(axis, plan: Plan) -> None:
+    for t in plan.keypoint_times:
+        axis.axvline(t, color="0.8", linewidth=0.8, zorder=0)
+
+
+def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
+    figure, (angles, arm) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, height_ratios=(3, 1))
+    for label, column in zip(JOINT_LABELS, (0, 1, 2, 4)):
+        angles.plot(plan.time, np.degrees(plan.joints[:, column]), label=label)
+    angles.set_ylabel("joint angle [deg]")
+    angles.legend(loc="best", fontsize="small")
+    arm.plot(plan.time, plan.joints[:, 3] * 1000.0, color="tab:purple", label="$a_3$ arm length")
+    arm.set_ylabel("$a_3$ [mm]")
+    arm.set_xlabel("time [s]")
+    for axis in (angles, arm):
+        axis.grid(True, alpha=0.3)
+        _keypoint_lines(axis, plan)
+    angles.set_title(f"{title}: joint angles")
+    return _save(figure, path)
+
+
+def _cylinder_lengths(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
+    lo, hi = kin.actuator_limits()
+    figure, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
+        axis.plot(plan.time, plan.actuators[:, index] * 1000.0, color=f"C{index}")
+        axis.axhspan(lo[index] * 1000.0, hi[index] * 1000.0, color="0.93", zorder=0, label="stroke")
+        pad = 0.05 * (hi[index] - lo[index]) * 1000.0
+        axis.set_ylim(lo[index] * 1000.0 - pad, hi[index] * 1000.0 + pad)
+        axis.set_title(f"{name} cylinder", fontsize="medium")
+        axis.set_ylabel("length [mm]")
+        axis.grid(True, alpha=0.3)
+        _keypoint_lines(axis, plan)
+    for axis in axes[1]:
+        axis.set_xlabel("time [s]")
+    figure.suptitle(f"{title}: cylinder lengths (pin to pin; grey band = stroke)")
+    return _save(figure, path)
+
+
+def _tip_path(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
+    figure, axis = plt.subplots(figsize=(9, 6))
+    for index, shade in ((0, "0.55"), (len(plan.time) - 1, "0.2")):
+        _draw_machine(axis, kin, plan.joints[index], shade, f"pose at t = {plan.time[index]:.1f} s")
+    radius = np.hypot(plan.tip[:, 0], plan.tip[:, 1])
+    axis.plot(radius * 1000.0, plan.tip[:, 2] * 1000.0, color="tab:red", linewidth=2, label="planned tip path")
+    keys = np.searchsorted(plan.time, plan.keypoint_times).clip(0, len(plan.time) - 1)
+    axis.plot(radius[keys] * 1000.0, plan.tip[keys, 2] * 1000.0, "o", color="tab:red", label="key points")
+    axis.axhline(0.0, color="saddlebrown", linewidth=1, label="ground (z = 0)")
+    axis.set_xlabel("x (radial, in the attachment plane) [mm]")
+    axis.set_ylabel("z [mm]")
+    axis.set_aspect("equal", adjustable="datalim")
+    axis.grid(True, alpha=0.3)
+    axis.legend(loc="best", fontsize="small")
+    axis.set_title(f"{title}: bucket tip path in the XZ plane")
+    return _save(figure, path)
+
+
+def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str) -> None:
+    pins = {name: point * 1000.0 for name, point in kin.pins(q).items()}
+    for number, body in enumerate(BODIES):
+        xz = np.array([pins[name] for name in body])
+        axis.plot(xz[:, 0], xz[:, 1], "-", color=shade, linewidth=1.5, label=label if number == 0 else None)
+    for base, rod in CYLINDER_PINS:
+        xz = np.array([pins[base], pins[rod]])
+        axis.plot(xz[:, 0], xz[:, 1], "-", color=shade, linewidth=4, alpha=0.5, solid_capstyle="butt")
+
+
+def _save(figure, path: Path) -> Path:
+    figure.tight_layout()
+    figure.savefig(path, dpi=120)
+    plt.close(figure)
+    return path
