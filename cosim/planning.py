@@ -215,7 +215,9 @@ def _initial_pitch(spec: PlanSpec, source: str, kin: Kinematics, a3: float, tips
     margin = np.minimum(fraction, 1.0 - fraction).min(axis=-1)
     score = np.where(feasible, margin, -np.inf).reshape(shape)
     best = score.argmax(axis=-1)
-    for k, j in zip(*np.nonzero(~np.isfinite(score.max(axis=-1)))):
+    unreachable = list(zip(*np.nonzero(~np.isfinite(score.max(axis=-1)))))
+    # an unreachable key point is the cause of the line to it failing: report it first
+    for k, j in sorted(unreachable, key=lambda node: node[1] not in (0, shape[1] - 1)):
         at_keypoint = j in (0, shape[1] - 1)
         index = k + (j > 0) if at_keypoint else k + 1
         tip_mm = ", ".join(f"{v * 1000:g}" for v in tips[k, j])

@@ -6,6 +6,7 @@ which names the key point and the time.
 """
 from __future__ import annotations
 
+import re
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +16,7 @@ import numpy as np
 from .schema import Checker, InputError, Number, Table, TableList, Text
 
 PITCH_MODES = ("optimal", "keypoints")
+SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
 
 KEYPOINT = Table({
     "time_s": Number("s", lo=0.0),
@@ -71,6 +73,10 @@ def load_scenario(path: str | Path) -> Scenario:
     except tomllib.TOMLDecodeError as error:
         raise InputError(path, "", f"not valid TOML: {error}") from None
     data = Checker(path).check(SCHEMA, raw)
+    name = data["scenario"]["name"]
+    if not SAFE_NAME.fullmatch(name):
+        raise InputError(path, "scenario.name", f"{name!r} must be letters, digits, '_', '-' or '.' (it names the "
+                         "output directory)")
     plan = data["plan"]
     keypoints = []
     for index, point in enumerate(plan["keypoints"]):
@@ -84,4 +90,4 @@ def load_scenario(path: str | Path) -> Scenario:
         keypoints.append(KeyPoint(point["time_s"], np.asarray(point["tip_mm"]) / 1000.0, pitch))
     spec = PlanSpec(plan["sample_time_s"], plan["tele_length_mm"] / 1000.0, plan["pitch"], plan["ramp_fraction"],
                     tuple(keypoints))
-    return Scenario(path, data["scenario"]["name"], data["scenario"]["description"], spec)
+    return Scenario(path, name, data["scenario"]["description"], spec)

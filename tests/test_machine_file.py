@@ -4,6 +4,7 @@ written in it twice.
 """
 from __future__ import annotations
 
+import ctypes
 import importlib.util
 import math
 import re
@@ -149,3 +150,32 @@ def test_macro_names_follow_dotted_keys():
     """macro_name spells the dotted key as EXC_MACHINE_ + upper-case words (the documented examples)."""
     assert gen_machine.macro_name("dh.a2") == "EXC_MACHINE_DH_A2"
     assert gen_machine.macro_name("points.B_in_boom[1]") == "EXC_MACHINE_POINTS_B_IN_BOOM_1"
+
+
+def _derived_with(changes: dict[str, float]) -> tuple[int, float]:
+    """Apply SI values to the compiled geometry by dotted key, derive again: (status, value found)."""
+    library = kin.default()._lib
+    geometry = ctypes.create_string_buffer(library.exc_geometry_size())
+    why = kin._Violation()
+    assert library.exc_geometry_default(geometry, ctypes.byref(why)) == 0
+    names = {library.exc_geometry_param_name(i).decode(): i for i in range(library.exc_geometry_param_count())}
+    library.exc_geometry_param_set.argtypes = [ctypes.c_void_p, ctypes.c_size_t, ctypes.c_double]
+    library.exc_geometry_derive.argtypes = [ctypes.c_void_p, ctypes.POINTER(kin._Violation)]
+    for key, value in changes.items():
+        library.exc_geometry_param_set(geometry, names[key], value)
+    return library.exc_geometry_derive(geometry, ctypes.byref(why)), why.value
+
+
+def test_inconsistent_machine_files_are_refused():
+    """The library refuses a stroke that maps past its joint limit, and a four-bar that cannot work."""
+    assert _derived_with({})[0] == 0
+    # the reference's theta2 limit of 60.0 deg cut the boom stroke end (60.012 deg): refused as theta2
+    status, value = _derived_with({"limits.theta2_deg[1]": math.radians(60.0)})
+    assert status == 2 and math.degrees(value) == pytest.approx(60.0116, abs=1e-3)
+    status, _ = _derived_with({"limits.theta3_deg[0]": math.radians(-140.0)})
+    assert status == 3
+    # a rocker too short to reach: the bucket four-bar cannot be assembled at the stroke start
+    assert _derived_with({"points.rocker_KJ": 0.2}) == (12, pytest.approx(1.57))
+    # J on the other side of H->K: the linkage folds back and stops curling the bucket within the stroke
+    status, length = _derived_with({"points.fourbar_side_J": -1.0})
+    assert status == 12 and 1.57 < length < 2.69

@@ -1,0 +1,174 @@
+"""The planning layer: time law, the leveling plan (straight line, at rest at both ends, inside the
+strokes), rates consistent with positions, and the pitch optimisation."""
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from cosim import kinematics as kin
+from cosim.planning import column_units, plan_path, plan_scenario, time_law
+from cosim.project import ROOT
+from cosim.scenario import KeyPoint, load_scenario
+from cosim.schema import InputError
+
+LEVELING = ROOT / "scenarios" / "leveling.toml"
+
+
+@pytest.fixture(scope="module")
+def leveling():
+    scenario = load_scenario(LEVELING)
+    return scenario, plan_scenario(scenario)
+
+
+def test_time_law_is_smooth_and_complete():
+    """s(0) = 0, s(1) = 1, ds/dtau = 0 at both ends, and ds/dtau is the derivative of s."""
+    tau = np.linspace(0.0, 1.0, 20001)
+    for ramp in (0.05, 0.25, 0.5):
+        s, v = time_law(tau, ramp)
+        assert s[0] == pytest.approx(0.0, abs=1e-15) and s[-1] == pytest.approx(1.0, abs=1e-12)
+        assert v[0] == pytest.approx(0.0, abs=1e-15) and v[-1] == pytest.approx(0.0, abs=1e-12)
+        assert np.all(np.diff(s) >= 0.0)
+        numeric = np.gradient(s, tau)
+        assert np.max(np.abs(numeric[1:-1] - v[1:-1])) < 1e-3
+        # velocity continuous: no step anywhere larger than what the sampling allows
+        assert np.max(np.abs(np.diff(v))) < 2e-3 / ramp
+
+
+def test_time_law_cruise_is_equidistant():
+    """Between the ramps the tip advances by equal steps (the paper's equidistant interpolation)."""
+    tau = np.linspace(0.3, 0.7, 41)
+    s, v = time_law(tau, 0.25)
+    assert np.ptp(np.diff(s)) < 1e-12
+    assert v == pytest.approx(np.full_like(v, 1.0 / 0.75), rel=1e-12)
+
+
+def test_leveling_tip_on_the_straight_line(leveling):
+    """The planned cylinder lengths put the tip (through joints and FK) on the line P0-Pend to 1e-6 m."""
+    _, plan = leveling
+    tip = kin.forward(kin.cylinders_to_joints(plan.actuators))
+    p0, p1 = np.array([7.5, 0.0, -1.0]), np.array([5.5, 0.0, -1.0])
+    xyz = np.column_stack(tip[:3])
+    direction = (p1 - p0) / np.linalg.norm(p1 - p0)
+    offset = xyz - p0
+    off_line = offset - np.outer(offset @ direction, direction)
+    assert np.max(np.linalg.norm(off_line, axis=1)) < 1e-6
+    along = offset @ direction
+    assert along[0] == pytest.approx(0.0, abs=1e-9) and along[-1] == pytest.approx(2.0, abs=1e-9)
+    assert np.all(np.diff(along) >= -1e-12)
+
+
+def test_leveling_starts_and_ends_at_rest(leveling):
+    """Tip, joint and actuator rates are zero at t = 0 and t = 10 s, and small next to them."""
+    _, plan = leveling
+    assert plan.time[0] == 0.0 and plan.time[-1] == pytest.approx(10.0, abs=1e-12)
+    for rates in (plan.tip_rate, plan.joint_rates, plan.actuator_rates):
+        assert np.max(np.abs(rates[[0, -1]])) < 1e-12
+        assert np.max(np.abs(rates[[1, -2]])) < 1e-3  # 10 ms into the ramp the speed is still tiny
+    peak_tip_speed = np.max(np.linalg.norm(plan.tip_rate[:, :3], axis=1))
+    assert peak_tip_speed == pytest.approx(2.0 / 10.0 / 0.75, rel=1e-9)  # cruise of the time law
+
+
+def test_leveling_inside_all_strokes(leveling):
+    """Every actuator stays inside its stroke, with a real margin thanks to the pitch optimisation."""
+    _, plan = leveling
+    lo, hi = kin.default().actuator_limits()
+    assert np.all(plan.actuators >= lo) and np.all(plan.actuators <= hi)
+    assert np.all(plan.stroke_margin[1:] > 0.2)
+
+
+def test_rates_are_derivatives_of_positions(leveling):
+    """Joint and actuator rates equal the numerical derivative of the planned positions."""
+    _, plan = leveling
+    for values, rates in ((plan.joints, plan.joint_rates), (plan.actuators, plan.actuator_rates),
+                          (plan.tip, plan.tip_rate)):
+        numeric = np.gradient(values, plan.time, axis=0)
+        scale = np.max(np.abs(rates)) + 1e-12
+        assert np.max(np.abs(numeric[2:-2] - rates[2:-2])) < 2e-3 * scale
+
+
+def test_optimised_pitch_beats_every_constant_pitch(leveling):
+    """The optimiser's worst stroke margin is at least that of the best constant pitch (scanned)."""
+    scenario, plan = leveling
+    kin_ = kin.default()
+    lo, hi = kin_.actuator_limits()
+    line = np.linspace(0.0, 1.0, 41)[:, None]
+    tips = np.array([7.5, 0.0, -1.0]) + line * np.array([-2.0, 0.0, 0.0])
+    best = -np.inf
+    for pitch in np.radians(np.arange(-180.0, 180.0, 0.5)):
+        _, act, ok = kin_.inverse_feasible(tips[:, 0], tips[:, 1], tips[:, 2], pitch, plan.joints[0, 3])
+        if ok.all():
+            fraction = (act[:, [1, 2, 4]] - lo[[1, 2, 4]]) / (hi[[1, 2, 4]] - lo[[1, 2, 4]])
+            best = max(best, np.minimum(fraction, 1 - fraction).min())
+    assert np.isfinite(best)
+    assert plan.stroke_margin[[1, 2, 4]].min() >= best - 1e-3
+
+
+def test_given_pitch_is_followed():
+    """With pitch given per key point, the plan interpolates it and meets it at the key points."""
+    scenario = load_scenario(LEVELING)
+    points = tuple(replace(k, pitch=np.radians(p)) for k, p in zip(scenario.plan.keypoints, (-80.0, -110.0)))
+    spec = replace(scenario.plan, pitch_mode="keypoints", keypoints=points)
+    plan = plan_path(spec, "test", kin.default())
+    assert np.degrees(plan.tip[[0, -1], 3]) == pytest.approx([-80.0, -110.0], abs=1e-9)
+    assert np.all(np.diff(plan.tip[:, 3]) <= 1e-15)
+
+
+def test_pinned_pitch_in_optimal_mode():
+    """A pitch given at one key point in optimal mode is kept there; the other is optimised."""
+    scenario = load_scenario(LEVELING)
+    points = (replace(scenario.plan.keypoints[0], pitch=np.radians(-70.0)), scenario.plan.keypoints[1])
+    plan = plan_path(replace(scenario.plan, keypoints=points), "test", kin.default())
+    assert np.degrees(plan.tip[0, 3]) == pytest.approx(-70.0, abs=1e-6)
+
+
+def test_multi_segment_plan_is_continuous():
+    """Through an intermediate key point the references are continuous and at rest there."""
+    scenario = load_scenario(LEVELING)
+    points = (KeyPoint(0.0, np.array([7.5, 0.0, -1.0]), None), KeyPoint(4.0, np.array([6.5, 0.0, 0.5]), None),
+              KeyPoint(8.0, np.array([5.5, 0.0, -1.0]), None))
+    plan = plan_path(replace(scenario.plan, keypoints=points), "test", kin.default())
+    middle = np.searchsorted(plan.time, 4.0)
+    assert plan.time[middle] == pytest.approx(4.0, abs=1e-9)
+    assert np.max(np.abs(plan.actuator_rates[middle])) < 1e-12
+    steps = np.abs(np.diff(plan.actuators, axis=0))
+    assert np.max(steps) < 0.01  # no jump anywhere, in m per 10 ms sample
+
+
+def test_unreachable_keypoint_names_key_point():
+    """A key point out of reach is an InputError naming the key point, before anything is planned."""
+    scenario = load_scenario(LEVELING)
+    points = (scenario.plan.keypoints[0], KeyPoint(10.0, np.array([12.0, 0.0, -1.0]), None))
+    with pytest.raises(InputError, match=r"plan\.keypoints\[1\]\.tip_mm: no bucket pitch reaches this key point"):
+        plan_path(replace(scenario.plan, keypoints=points), "scenario.toml", kin.default())
+
+
+def test_stroke_violation_names_time_key_point_and_actuator():
+    """A given pitch that drives a cylinder past its stroke is reported with time, key point and cylinder."""
+    scenario = load_scenario(LEVELING)
+    points = tuple(replace(k, pitch=np.radians(p)) for k, p in zip(scenario.plan.keypoints, (-80.0, 60.0)))
+    spec = replace(scenario.plan, pitch_mode="keypoints", keypoints=points)
+    with pytest.raises(InputError) as caught:
+        plan_path(spec, "scenario.toml", kin.default())
+    message = str(caught.value)
+    assert "plan.keypoints[1]" in message and "at t = " in message and "from key point 0 to key point 1" in message
+    assert "cylinder length" in message or "theta" in message
+
+
+def test_tele_length_outside_stroke():
+    """A telescopic length outside its stroke names plan.tele_length_mm and the stroke."""
+    scenario = load_scenario(LEVELING)
+    with pytest.raises(InputError, match=r"plan\.tele_length_mm: 3000 mm is outside .*\[1756\.9, 2677\.2\] mm"):
+        plan_path(replace(scenario.plan, tele_length=3.0), "scenario.toml", kin.default())
+
+
+def test_column_units():
+    """Every plan column has its SI unit."""
+    assert column_units("time") == "s"
+    assert column_units("plan.tip.x") == "m"
+    assert column_units("plan.tip.pitch") == "rad"
+    assert column_units("plan.joint_rate.theta2") == "rad/s"
+    assert column_units("plan.joint.a3") == "m"
+    assert column_units("plan.swing.reference") == "rad"
+    assert column_units("plan.boom.reference_rate") == "m/s"
