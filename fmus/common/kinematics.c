@@ -515,21 +515,73 @@ void exc_forward_jacobian_n(const exc_geometry *g, size_t n, const double *q, do
     }
 }
 
+/* The checked single-pose maps behind the batch forms: the limits of what goes in and comes out. */
+static int joints_to_actuators_checked(const exc_geometry *g, const double *q, double *act, exc_violation *why)
+{
+    int status = exc_check_joints(g, q, why);
+    if (status == EXC_OK) {
+        status = exc_joints_to_actuators(g, q, act, why);
+    }
+    return status == EXC_OK ? exc_check_actuators(g, act, why) : status;
+}
+
+static int actuators_to_joints_checked(const exc_geometry *g, const double *act, double *q, exc_violation *why)
+{
+    int status = exc_check_actuators(g, act, why);
+    if (status == EXC_OK) {
+        status = exc_actuators_to_joints(g, act, q, why);
+    }
+    return status == EXC_OK ? exc_check_joints(g, q, why) : status;
+}
+
+static int actuator_derivatives_checked(const exc_geometry *g, const double *q, double *dact_dq, exc_violation *why)
+{
+    int status = exc_check_joints(g, q, why);
+    return status == EXC_OK ? exc_actuator_derivatives(g, q, dact_dq, why) : status;
+}
+
 /* Inverse kinematics, then the limits of the joints and of the actuators they need. */
 static int inverse_checked(const exc_geometry *g, const double pose[4], double a3, double q[EXC_NQ],
                            double act[EXC_NACT], exc_violation *why)
 {
     int status = exc_inverse(g, pose, a3, q, why);
-    if (status == EXC_OK) {
-        status = exc_check_joints(g, q, why);
+    return status == EXC_OK ? joints_to_actuators_checked(g, q, act, why) : status;
+}
+
+typedef int (*checked_map)(const exc_geometry *g, const double *in, double *out, exc_violation *why);
+
+/* Apply a map of 5-vectors to n rows, stopping at the first failure. */
+static int map_rows(const exc_geometry *g, checked_map map, size_t n, const double *in, double *out,
+                    size_t *failed_index, exc_violation *why)
+{
+    size_t i;
+    for (i = 0; i < n; i++) {
+        int status = map(g, in + 5 * i, out + 5 * i, why);
+        if (status != EXC_OK) {
+            *failed_index = i;
+            return status;
+        }
     }
-    if (status == EXC_OK) {
-        status = exc_joints_to_actuators(g, q, act, why);
-    }
-    if (status == EXC_OK) {
-        status = exc_check_actuators(g, act, why);
-    }
-    return status;
+    *failed_index = n;
+    return EXC_OK;
+}
+
+int exc_joints_to_actuators_n(const exc_geometry *g, size_t n, const double *q, double *act, size_t *failed_index,
+                              exc_violation *why)
+{
+    return map_rows(g, joints_to_actuators_checked, n, q, act, failed_index, why);
+}
+
+int exc_actuators_to_joints_n(const exc_geometry *g, size_t n, const double *act, double *q, size_t *failed_index,
+                              exc_violation *why)
+{
+    return map_rows(g, actuators_to_joints_checked, n, act, q, failed_index, why);
+}
+
+int exc_actuator_derivatives_n(const exc_geometry *g, size_t n, const double *q, double *dact_dq, size_t *failed_index,
+                               exc_violation *why)
+{
+    return map_rows(g, actuator_derivatives_checked, n, q, dact_dq, failed_index, why);
 }
 
 int exc_inverse_n(const exc_geometry *g, size_t n, const double *pose, const double *a3, double *q,
@@ -555,64 +607,4 @@ void exc_inverse_status_n(const exc_geometry *g, size_t n, const double *pose, c
     for (i = 0; i < n; i++) {
         status[i] = inverse_checked(g, pose + 4 * i, a3[i], q + EXC_NQ * i, act + EXC_NACT * i, NULL);
     }
-}
-
-int exc_joints_to_actuators_n(const exc_geometry *g, size_t n, const double *q, double *act, size_t *failed_index,
-                              exc_violation *why)
-{
-    size_t i;
-    for (i = 0; i < n; i++) {
-        int status = exc_check_joints(g, q + EXC_NQ * i, why);
-        if (status == EXC_OK) {
-            status = exc_joints_to_actuators(g, q + EXC_NQ * i, act + EXC_NACT * i, why);
-        }
-        if (status == EXC_OK) {
-            status = exc_check_actuators(g, act + EXC_NACT * i, why);
-        }
-        if (status != EXC_OK) {
-            *failed_index = i;
-            return status;
-        }
-    }
-    *failed_index = n;
-    return EXC_OK;
-}
-
-int exc_actuators_to_joints_n(const exc_geometry *g, size_t n, const double *act, double *q, size_t *failed_index,
-                              exc_violation *why)
-{
-    size_t i;
-    for (i = 0; i < n; i++) {
-        int status = exc_check_actuators(g, act + EXC_NACT * i, why);
-        if (status == EXC_OK) {
-            status = exc_actuators_to_joints(g, act + EXC_NACT * i, q + EXC_NQ * i, why);
-        }
-        if (status == EXC_OK) {
-            status = exc_check_joints(g, q + EXC_NQ * i, why);
-        }
-        if (status != EXC_OK) {
-            *failed_index = i;
-            return status;
-        }
-    }
-    *failed_index = n;
-    return EXC_OK;
-}
-
-int exc_actuator_derivatives_n(const exc_geometry *g, size_t n, const double *q, double *dact_dq, size_t *failed_index,
-                               exc_violation *why)
-{
-    size_t i;
-    for (i = 0; i < n; i++) {
-        int status = exc_check_joints(g, q + EXC_NQ * i, why);
-        if (status == EXC_OK) {
-            status = exc_actuator_derivatives(g, q + EXC_NQ * i, dact_dq + EXC_NACT * i, why);
-        }
-        if (status != EXC_OK) {
-            *failed_index = i;
-            return status;
-        }
-    }
-    *failed_index = n;
-    return EXC_OK;
 }
