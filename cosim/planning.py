@@ -79,6 +79,16 @@ def time_law(tau: NDArray[np.float64], ramp: float) -> tuple[NDArray[np.float64]
     return s, v
 
 
+def sample_times(start: float, end: float, period: float) -> NDArray[np.float64]:
+    """start, start + period, ... up to end, and end itself even where the period does not divide."""
+    count = int(np.floor((end - start) / period * (1.0 + 1e-12)))
+    time = start + period * np.arange(count + 1)
+    if end - time[-1] > 1e-9 * period:
+        time = np.append(time, end)
+    time[-1] = end
+    return time
+
+
 def plan_scenario(scenario: Scenario, kinematics: Kinematics | None = None) -> Plan:
     return plan_path(scenario.plan, str(scenario.path), kinematics or default_kinematics())
 
@@ -87,9 +97,7 @@ def plan_path(spec: PlanSpec, source: str, kin: Kinematics) -> Plan:
     a3 = _arm_length(spec, source, kin)
     points = np.array([k.tip for k in spec.keypoints])
     times = np.array([k.time for k in spec.keypoints])
-    count = int(round((times[-1] - times[0]) / spec.sample_time))
-    time = np.linspace(times[0], times[0] + count * spec.sample_time, count + 1)
-    time[-1] = min(time[-1], times[-1])
+    time = sample_times(times[0], times[-1], spec.sample_time)
     segment = np.clip(np.searchsorted(times, time, side="right") - 1, 0, len(times) - 2)
     duration = times[segment + 1] - times[segment]
     s, ds_dtau = time_law((time - times[segment]) / duration, spec.ramp_fraction)

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim import kinematics as kin
-from cosim.planning import column_units, plan_path, plan_scenario, time_law
+from cosim.planning import column_units, plan_path, plan_scenario, sample_times, time_law
 from cosim.project import ROOT
 from cosim.scenario import KeyPoint, load_scenario
 from cosim.schema import InputError
@@ -172,3 +172,12 @@ def test_column_units():
     assert column_units("plan.joint.a3") == "m"
     assert column_units("plan.swing.reference") == "rad"
     assert column_units("plan.boom.reference_rate") == "m/s"
+
+
+def test_sample_times_end_exactly():
+    """The samples are equidistant from the start and the last one is the end, also when the period
+    does not divide the duration."""
+    assert sample_times(0.0, 10.0, 0.01) == pytest.approx(np.arange(1001) * 0.01, abs=1e-12)
+    assert sample_times(0.0, 10.0, 0.01)[-1] == 10.0
+    uneven = sample_times(1.0, 2.0, 0.3)
+    assert uneven == pytest.approx([1.0, 1.3, 1.6, 1.9, 2.0], abs=1e-12)
