@@ -204,23 +204,48 @@ static int bucket_from_angle(const exc_geometry *g, double theta4, double *len, 
     return 1;
 }
 
-/* Rocker angular speed follows from the rigid coupler: (vJ - vL) . (J - L) = 0 with
- * vJ = w_rocker perp(J - K), vL = w_bucket perp(L - G); the cylinder speed is vJ . (J - H) / len. */
+/* Loop closure of the four-bar, K + KJ e(rocker) + JL e(link) = L(theta4) with L on a circle of
+ * radius GL about G, differentiated once and twice by theta4; both give a 2 x 2 system in the
+ * rocker's and the link's angular rates with the same matrix. */
+int exc_bucket_linkage_at(const exc_geometry *g, double theta4, exc_bucket_linkage *out, exc_violation *why)
+{
+    double len, det, rhs_x, rhs_z;
+    exc_vec2 rocker, link, rocker_n, link_n, dL;
+    if (!bucket_from_angle(g, theta4, &len, &out->J, &out->L)) {
+        return fail(why, EXC_QTY_FOURBAR, theta4, g->joint_min[EXC_Q_THETA4], g->joint_max[EXC_Q_THETA4]);
+    }
+    rocker = sub(out->J, g->K_in_inner_arm);
+    link = sub(out->L, out->J);
+    out->rocker_angle = polar_angle(rocker);
+    out->link_angle = polar_angle(link);
+    rocker_n = perp(rocker); /* d(rocker vector)/d(rocker angle) */
+    link_n = perp(link);
+    det = cross(rocker_n, link_n);
+    if (fabs(det) < 1e-12) { /* rocker and link aligned: the toggle position */
+        return fail(why, EXC_QTY_FOURBAR, theta4, g->joint_min[EXC_Q_THETA4], g->joint_max[EXC_Q_THETA4]);
+    }
+    dL = perp(out->L);
+    /* Cramer's rule for rocker_n * a + link_n * b = rhs */
+    out->rocker_rate = cross(dL, link_n) / det;
+    out->link_rate = cross(rocker_n, dL) / det;
+    /* second derivative: rocker_n a' + link_n b' = L'' + a^2 rocker + b^2 link, with L'' = -L */
+    rhs_x = -out->L.x + out->rocker_rate * out->rocker_rate * rocker.x + out->link_rate * out->link_rate * link.x;
+    rhs_z = -out->L.z + out->rocker_rate * out->rocker_rate * rocker.z + out->link_rate * out->link_rate * link.z;
+    out->rocker_curvature = cross((exc_vec2){rhs_x, rhs_z}, link_n) / det;
+    out->link_curvature = cross(rocker_n, (exc_vec2){rhs_x, rhs_z}) / det;
+    return EXC_OK;
+}
+
+/* The cylinder's rate is the speed of J along H->J: dJ/dtheta4 = rocker_rate * perp(J - K). */
 static int bucket_derivative(const exc_geometry *g, double theta4, double *dlen)
 {
-    exc_vec2 J, L, JL, KJ, HJ;
-    double len, toggle;
-    if (!bucket_from_angle(g, theta4, &len, &J, &L)) {
+    exc_bucket_linkage linkage;
+    exc_vec2 HJ;
+    if (exc_bucket_linkage_at(g, theta4, &linkage, NULL) != EXC_OK) {
         return 0;
     }
-    JL = sub(J, L);
-    KJ = sub(J, g->K_in_inner_arm);
-    HJ = sub(J, g->H_in_inner_arm);
-    toggle = dot(perp(KJ), JL);
-    if (fabs(toggle) < 1e-12) {
-        return 0;
-    }
-    *dlen = dot(HJ, perp(KJ)) / len * dot(perp(L), JL) / toggle;
+    HJ = sub(linkage.J, g->H_in_inner_arm);
+    *dlen = linkage.rocker_rate * dot(HJ, perp(sub(linkage.J, g->K_in_inner_arm))) / norm(HJ);
     return 1;
 }
 

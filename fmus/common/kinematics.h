@@ -120,6 +120,16 @@ EXC_API int exc_actuators_to_joints(const exc_geometry *g, const double act[EXC_
 EXC_API int exc_actuator_derivatives(const exc_geometry *g, const double q[EXC_NQ], double dact_dq[EXC_NACT],
                                      exc_violation *why);
 
+/* The bucket four-bar at theta4, in the inner-arm frame (origin G): the pins J and L, the
+ * directions of the rocker (K->J) and of the link (J->L), and their first and second derivatives
+ * by theta4, for the velocities and accelerations of the linkage's bodies. */
+typedef struct {
+    exc_vec2 J, L;
+    double rocker_angle, rocker_rate, rocker_curvature; /* rad, rad/rad, rad/rad^2 */
+    double link_angle, link_rate, link_curvature;
+} exc_bucket_linkage;
+EXC_API int exc_bucket_linkage_at(const exc_geometry *g, double theta4, exc_bucket_linkage *out, exc_violation *why);
+
 /* The attachment's pins in the attachment plane (r, z) of the upper frame, for drawing and for the
  * force geometry. Returns EXC_OK or EXC_QTY_FOURBAR. */
 enum {

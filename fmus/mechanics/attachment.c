@@ -1,0 +1,225 @@
+/* Equations of motion of the attachment (model and assumptions: fmus/mechanics/README.md).
+ *
+ * Kane's form of Lagrange's equations: every body's centre of mass is carried along the chain
+ * C -> boom -> F -> outer arm -> G -> inner arm / bucket -> four-bar with its position, its Jacobian
+ * by q and its velocity-product acceleration (dJ/dt qd). Then
+ *   M       = sum m Jv^T Jv + I Jw^T Jw              (planar block) and J_swing (swing),
+ *   C qd    = sum m Jv^T (dJv/dt qd) + I Jw^T (dJw/dt qd) - 1/2 theta1_dot^2 dJ_swing/dq,
+ *             swing row (dJ_swing/dq . qd) theta1_dot,
+ *   g       = sum m g Jv_z^T.
+ * The swing adds no cross terms: it moves points normal to the attachment plane. */
+#include "attachment.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "machine_defaults.h"
+
+/* A frame moving in the attachment plane, with what its velocity and acceleration need. */
+typedef struct {
+    exc_vec2 p;             /* origin */
+    double jp[2][EXC_NQ];   /* d p / d q */
+    exc_vec2 ap;            /* (d/dt jp) qd: the acceleration of p when qdd = 0 */
+    double angle;           /* absolute angle in the plane */
+    double ja[EXC_NQ];      /* d angle / d q */
+    double aa;              /* (d/dt ja) qd */
+    double omega;           /* angular velocity */
+} frame;
+
+static frame fixed_frame(exc_vec2 p)
+{
+    frame f;
+    memset(&f, 0, sizeof f);
+    f.p = p;
+    return f;
+}
+
+/* The frame turned by a relative angle that depends on q[joint] alone, with d(angle)/d(q[joint])
+ * = rate and d2(angle)/d(q[joint])^2 = curvature. */
+static frame turned(const frame *f, double relative, int joint, double rate, double curvature, const double qd[EXC_NQ])
+{
+    frame out = *f;
+    out.angle += relative;
+    out.ja[joint] += rate;
+    out.aa += curvature * qd[joint] * qd[joint];
+    out.omega += rate * qd[joint];
+    return out;
+}
+
+/* The point `local` of frame f (as a frame with f's orientation):
+ * v = vO + w perp(r), a = aO + dw perp(r) - w^2 r. */
+static frame moved(const frame *f, exc_vec2 local)
+{
+    double c = cos(f->angle), s = sin(f->angle);
+    exc_vec2 r = {c * local.x - s * local.z, s * local.x + c * local.z};
+    frame out = *f;
+    int j;
+    out.p.x += r.x;
+    out.p.z += r.z;
+    for (j = 0; j < EXC_NQ; j++) {
+        out.jp[0][j] -= r.z * f->ja[j];
+        out.jp[1][j] += r.x * f->ja[j];
+    }
+    out.ap.x += -r.z * f->aa - f->omega * f->omega * r.x;
+    out.ap.z += r.x * f->aa - f->omega * f->omega * r.z;
+    return out;
+}
+
+/* The frame slid along its own x axis by q[joint] (the telescopic arm): besides the rotation of
+ * the offset, d/dt adds qd[joint] u, and its acceleration the Coriolis term 2 qd[joint] w perp(u). */
+static frame slid(const frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
+{
+    exc_vec2 u = {cos(f->angle), sin(f->angle)};
+    frame out = moved(f, (exc_vec2){q[joint], 0.0});
+    out.jp[0][joint] += u.x;
+    out.jp[1][joint] += u.z;
+    out.ap.x += -2.0 * qd[joint] * f->omega * u.z;
+    out.ap.z += 2.0 * qd[joint] * f->omega * u.x;
+    return out;
+}
+
+typedef struct {
+    mech_terms *terms;
+    const double *qd;
+    double gravity;
+    double swing_inertia;
+    double swing_inertia_gradient[EXC_NQ]; /* d J_swing / d q */
+} accumulator;
+
+/* A body of mass m and in-plane inertia I whose centre of mass moves with frame c; its inertia
+ * about a vertical axis is I cos^2(alpha) (slender along its frame's x axis). */
+static void add_body(accumulator *acc, const frame *c, double m, double I)
+{
+    mech_terms *t = acc->terms;
+    double v[2] = {0.0, 0.0};
+    int i, j;
+    for (j = 0; j < EXC_NQ; j++) {
+        v[0] += c->jp[0][j] * acc->qd[j];
+        v[1] += c->jp[1][j] * acc->qd[j];
+    }
+    for (i = 0; i < EXC_NQ; i++) {
+        for (j = 0; j < EXC_NQ; j++) {
+            t->mass_matrix[i][j] += m * (c->jp[0][i] * c->jp[0][j] + c->jp[1][i] * c->jp[1][j]) + I * c->ja[i] * c->ja[j];
+        }
+        t->coriolis[i] += m * (c->jp[0][i] * c->ap.x + c->jp[1][i] * c->ap.z) + I * c->ja[i] * c->aa;
+        t->gravity[i] += m * acc->gravity * c->jp[1][i];
+        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] - I * sin(2.0 * c->angle) * c->ja[i];
+    }
+    acc->swing_inertia += m * c->p.x * c->p.x + I * cos(c->angle) * cos(c->angle);
+    t->kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1]) + 0.5 * I * c->omega * c->omega;
+    t->potential += m * acc->gravity * c->p.z;
+}
+
+/* A body whose centre of mass is the point `local` of frame f (a point mass where I = 0). */
+static void add_point(accumulator *acc, const frame *f, exc_vec2 local, double m, double I)
+{
+    frame com = moved(f, local);
+    add_body(acc, &com, m, I);
+}
+
+int mech_equations(const mech_params *p, double payload_mass, const double q[EXC_NQ], const double qd[EXC_NQ],
+                   mech_terms *out)
+{
+    const exc_geometry *g = &p->geometry;
+    const double *cyl = p->cylinder_mass;
+    exc_bucket_linkage linkage;
+    accumulator acc;
+    frame upper, boom, outer_arm, inner_arm, bucket, pin_K, rocker, link, tip;
+    double theta1_dot = qd[EXC_Q_THETA1];
+    int i, status = exc_bucket_linkage_at(g, q[EXC_Q_THETA4], &linkage, NULL);
+    if (status != EXC_OK) {
+        return status;
+    }
+    memset(out, 0, sizeof *out);
+    memset(&acc, 0, sizeof acc);
+    acc.terms = out;
+    acc.qd = qd;
+    acc.gravity = p->gravity;
+    acc.swing_inertia = p->upper_inertia;
+
+    upper = fixed_frame((exc_vec2){0.0, 0.0});
+    boom = moved(&upper, (exc_vec2){g->a1, g->d1});
+    boom = turned(&boom, q[EXC_Q_THETA2], EXC_Q_THETA2, 1.0, 0.0, qd);
+    outer_arm = moved(&boom, (exc_vec2){g->a2, 0.0});
+    outer_arm = turned(&outer_arm, q[EXC_Q_THETA3], EXC_Q_THETA3, 1.0, 0.0, qd);
+    inner_arm = slid(&outer_arm, EXC_Q_A3, q, qd);
+    bucket = turned(&inner_arm, q[EXC_Q_THETA4], EXC_Q_THETA4, 1.0, 0.0, qd);
+    pin_K = moved(&inner_arm, g->K_in_inner_arm);
+    /* the rocker's and the link's directions relative to the arm depend on theta4 alone */
+    rocker = turned(&pin_K, linkage.rocker_angle, EXC_Q_THETA4, linkage.rocker_rate, linkage.rocker_curvature, qd);
+    link = moved(&rocker, (exc_vec2){g->rocker_KJ, 0.0});
+    link = turned(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4,
+                  linkage.link_rate - linkage.rocker_rate, linkage.link_curvature - linkage.rocker_curvature, qd);
+
+    add_point(&acc, &boom, p->boom.com, p->boom.mass, p->boom.inertia);
+    add_point(&acc, &outer_arm, p->outer_arm.com, p->outer_arm.mass, p->outer_arm.inertia);
+    add_point(&acc, &inner_arm, p->inner_arm.com, p->inner_arm.mass, p->inner_arm.inertia);
+    add_point(&acc, &bucket, p->bucket.com, p->bucket.mass, p->bucket.inertia);
+    add_point(&acc, &bucket, p->payload_com, payload_mass, 0.0);
+    add_point(&acc, &rocker, (exc_vec2){0.5 * g->rocker_KJ, 0.0}, p->rocker_mass,
+              p->rocker_mass * g->rocker_KJ * g->rocker_KJ / 12.0);
+    add_point(&acc, &link, (exc_vec2){0.5 * g->link_JL, 0.0}, p->link_mass, p->link_mass * g->link_JL * g->link_JL / 12.0);
+    /* cylinders: half the mass at each pin */
+    add_point(&acc, &upper, g->A_in_upper, 0.5 * cyl[EXC_BOOM], 0.0);
+    add_point(&acc, &boom, g->B_in_boom, 0.5 * cyl[EXC_BOOM], 0.0);
+    add_point(&acc, &boom, g->D_in_boom, 0.5 * cyl[EXC_ARM], 0.0);
+    add_point(&acc, &outer_arm, g->E_in_outer_arm, 0.5 * cyl[EXC_ARM], 0.0);
+    add_point(&acc, &outer_arm, p->outer_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
+    add_point(&acc, &inner_arm, p->inner_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
+    add_point(&acc, &inner_arm, g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0);
+    add_point(&acc, &link, (exc_vec2){0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0);
+
+    out->mass_matrix[EXC_Q_THETA1][EXC_Q_THETA1] = acc.swing_inertia;
+    for (i = EXC_Q_THETA2; i < EXC_NQ; i++) {
+        out->coriolis[EXC_Q_THETA1] += acc.swing_inertia_gradient[i] * qd[i] * theta1_dot;
+        out->coriolis[i] -= 0.5 * theta1_dot * theta1_dot * acc.swing_inertia_gradient[i];
+    }
+    out->kinetic += 0.5 * acc.swing_inertia * theta1_dot * theta1_dot;
+    tip = moved(&bucket, (exc_vec2){g->a4, 0.0});
+    memcpy(out->tip_jacobian, tip.jp, sizeof out->tip_jacobian);
+    return EXC_OK;
+}
+
+int mech_params_default(mech_params *p, exc_violation *why)
+{
+    memset(p, 0, sizeof *p);
+    p->gravity = EXC_MACHINE_ENVIRONMENT_GRAVITY;
+    p->upper_inertia = EXC_MACHINE_BODIES_UPPER_INERTIA_SWING_AXIS;
+    p->boom = (mech_body){EXC_MACHINE_BODIES_BOOM_MASS,
+                          {EXC_MACHINE_BODIES_BOOM_COM_0, EXC_MACHINE_BODIES_BOOM_COM_1},
+                          EXC_MACHINE_BODIES_BOOM_INERTIA};
+    p->outer_arm = (mech_body){EXC_MACHINE_BODIES_OUTER_ARM_MASS,
+                               {EXC_MACHINE_BODIES_OUTER_ARM_COM_0, EXC_MACHINE_BODIES_OUTER_ARM_COM_1},
+                               EXC_MACHINE_BODIES_OUTER_ARM_INERTIA};
+    p->inner_arm = (mech_body){EXC_MACHINE_BODIES_INNER_ARM_MASS,
+                               {EXC_MACHINE_BODIES_INNER_ARM_COM_0, EXC_MACHINE_BODIES_INNER_ARM_COM_1},
+                               EXC_MACHINE_BODIES_INNER_ARM_INERTIA};
+    p->bucket = (mech_body){EXC_MACHINE_BODIES_BUCKET_MASS,
+                            {EXC_MACHINE_BODIES_BUCKET_COM_0, EXC_MACHINE_BODIES_BUCKET_COM_1},
+                            EXC_MACHINE_BODIES_BUCKET_INERTIA};
+    p->rocker_mass = EXC_MACHINE_BODIES_ROCKER_MASS;
+    p->link_mass = EXC_MACHINE_BODIES_LINK_MASS;
+    p->cylinder_mass[EXC_BOOM] = EXC_MACHINE_CYLINDERS_BOOM_COUNT * EXC_MACHINE_CYLINDERS_BOOM_MASS;
+    p->cylinder_mass[EXC_ARM] = EXC_MACHINE_CYLINDERS_ARM_COUNT * EXC_MACHINE_CYLINDERS_ARM_MASS;
+    p->cylinder_mass[EXC_TELE] = EXC_MACHINE_CYLINDERS_TELE_COUNT * EXC_MACHINE_CYLINDERS_TELE_MASS;
+    p->cylinder_mass[EXC_BUCKET] = EXC_MACHINE_CYLINDERS_BUCKET_COUNT * EXC_MACHINE_CYLINDERS_BUCKET_MASS;
+    p->payload_com = (exc_vec2){EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_0, EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_1};
+    return exc_geometry_default(&p->geometry, why);
+}
+
+size_t mech_params_size(void) { return sizeof(mech_params); }
+
+int mech_equations_flat(const mech_params *p, double payload_mass, const double *q, const double *qd, double *out)
+{
+    mech_terms terms;
+    int status = mech_equations(p, payload_mass, q, qd, &terms);
+    if (status == EXC_OK) {
+        memcpy(out, terms.mass_matrix, sizeof terms.mass_matrix);
+        memcpy(out + 25, terms.coriolis, sizeof terms.coriolis);
+        memcpy(out + 30, terms.gravity, sizeof terms.gravity);
+        memcpy(out + 35, terms.tip_jacobian, sizeof terms.tip_jacobian);
+        out[45] = terms.kinetic;
+        out[46] = terms.potential;
+    }
+    return status;
+}
