@@ -37,10 +37,10 @@ set_target_properties(kinematics_static PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_definitions(excavator_kinematics PRIVATE EXC_KINEMATICS_SHARED)
 set_target_properties(excavator_kinematics PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
-# Equations of motion of the attachment: a shared library for the tests (ctypes).
-add_library(excavator_mechanics SHARED mechanics/attachment.c ${KINEMATICS_SOURCES})
-add_dependencies(excavator_mechanics machine_defaults)
-target_include_directories(excavator_mechanics PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common ${GENERATED_DIR})
-target_compile_definitions(excavator_mechanics PRIVATE EXC_MECHANICS_SHARED)
-target_link_libraries(excavator_mechanics PRIVATE m)
-set_target_properties(excavator_mechanics PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
+# Each physical model builds in its own folder (after the framework above, whose functions it uses).
+foreach(model mechanics hydraulics)
+    if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${model}/CMakeLists.txt)
+        add_subdirectory(${model})
+    endif()
+endforeach()
