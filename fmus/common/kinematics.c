@@ -49,39 +49,19 @@ typedef struct {
     double file_value;
 } param_entry;
 
-#define PARAM(member, key, macro, scale) {key, offsetof(exc_geometry, member), scale, macro}
-#define POINT(member, key, macro) \
-    PARAM(member.x, key "[0]", macro##_0, 1.0), PARAM(member.z, key "[1]", macro##_1, 1.0)
+#define PARAM(member, key, value, scale) {key, offsetof(exc_geometry, member), scale, value}
+#define SHAPE(member, key, value, description) PARAM(member, key, value, 1.0),
+#define SHAPE_POINT(member, key, macro, description) \
+    PARAM(member.x, key "[0]", macro##_0, 1.0), PARAM(member.z, key "[1]", macro##_1, 1.0),
 
 static const param_entry params[] = {
-    PARAM(d1, "dh.d1", EXC_MACHINE_DH_D1, 1.0),
-    PARAM(a1, "dh.a1", EXC_MACHINE_DH_A1, 1.0),
-    PARAM(a2, "dh.a2", EXC_MACHINE_DH_A2, 1.0),
-    PARAM(a3_retracted, "dh.a3_retracted", EXC_MACHINE_DH_A3_RETRACTED, 1.0),
-    PARAM(a4, "dh.a4", EXC_MACHINE_DH_A4, 1.0),
+    EXC_GEOMETRY_SHAPE(SHAPE, SHAPE_POINT)
     PARAM(joint_min[EXC_Q_THETA1], "limits.theta1_deg[0]", EXC_MACHINE_LIMITS_THETA1_DEG_0, DEG),
     PARAM(joint_max[EXC_Q_THETA1], "limits.theta1_deg[1]", EXC_MACHINE_LIMITS_THETA1_DEG_1, DEG),
     PARAM(joint_min[EXC_Q_THETA2], "limits.theta2_deg[0]", EXC_MACHINE_LIMITS_THETA2_DEG_0, DEG),
     PARAM(joint_max[EXC_Q_THETA2], "limits.theta2_deg[1]", EXC_MACHINE_LIMITS_THETA2_DEG_1, DEG),
     PARAM(joint_min[EXC_Q_THETA3], "limits.theta3_deg[0]", EXC_MACHINE_LIMITS_THETA3_DEG_0, DEG),
     PARAM(joint_max[EXC_Q_THETA3], "limits.theta3_deg[1]", EXC_MACHINE_LIMITS_THETA3_DEG_1, DEG),
-    PARAM(len_min[EXC_BOOM], "cylinders.boom.Lmin", EXC_MACHINE_CYLINDERS_BOOM_LMIN, 1.0),
-    PARAM(stroke[EXC_BOOM], "cylinders.boom.stroke", EXC_MACHINE_CYLINDERS_BOOM_STROKE, 1.0),
-    PARAM(len_min[EXC_ARM], "cylinders.arm.Lmin", EXC_MACHINE_CYLINDERS_ARM_LMIN, 1.0),
-    PARAM(stroke[EXC_ARM], "cylinders.arm.stroke", EXC_MACHINE_CYLINDERS_ARM_STROKE, 1.0),
-    PARAM(len_min[EXC_TELE], "cylinders.tele.Lmin", EXC_MACHINE_CYLINDERS_TELE_LMIN, 1.0),
-    PARAM(stroke[EXC_TELE], "cylinders.tele.stroke", EXC_MACHINE_CYLINDERS_TELE_STROKE, 1.0),
-    PARAM(len_min[EXC_BUCKET], "cylinders.bucket.Lmin", EXC_MACHINE_CYLINDERS_BUCKET_LMIN, 1.0),
-    PARAM(stroke[EXC_BUCKET], "cylinders.bucket.stroke", EXC_MACHINE_CYLINDERS_BUCKET_STROKE, 1.0),
-    POINT(A_in_upper, "points.A_in_upper", EXC_MACHINE_POINTS_A_IN_UPPER),
-    POINT(B_in_boom, "points.B_in_boom", EXC_MACHINE_POINTS_B_IN_BOOM),
-    POINT(D_in_boom, "points.D_in_boom", EXC_MACHINE_POINTS_D_IN_BOOM),
-    POINT(E_in_outer_arm, "points.E_in_outer_arm", EXC_MACHINE_POINTS_E_IN_OUTER_ARM),
-    POINT(H_in_inner_arm, "points.H_in_inner_arm", EXC_MACHINE_POINTS_H_IN_INNER_ARM),
-    POINT(K_in_inner_arm, "points.K_in_inner_arm", EXC_MACHINE_POINTS_K_IN_INNER_ARM),
-    POINT(L_in_bucket, "points.L_in_bucket", EXC_MACHINE_POINTS_L_IN_BUCKET),
-    PARAM(rocker_KJ, "points.rocker_KJ", EXC_MACHINE_POINTS_ROCKER_KJ, 1.0),
-    PARAM(link_JL, "points.link_JL", EXC_MACHINE_POINTS_LINK_JL, 1.0),
     PARAM(fourbar_side_J, "points.fourbar_side_J", EXC_MACHINE_POINTS_FOURBAR_SIDE_J, 1.0),
     PARAM(fourbar_side_L, "points.fourbar_side_L", EXC_MACHINE_POINTS_FOURBAR_SIDE_L, 1.0),
 };

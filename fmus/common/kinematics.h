@@ -79,6 +79,34 @@ typedef struct {
     double fourbar_side_J_of_KL;      /* the branch seen from theta4: side of J on K->L */
 } exc_geometry;
 
+/* The geometry's machine-file members, as X-macro lists for tables built from them (the library's
+ * own by-name access, the Mechanics FMU's parameters). X(member, key, default, description) for a
+ * scalar, POINT(member, key, default macro stem, description) for a point (key[0], key[1]); keys are
+ * the dotted machine-file keys, defaults the generated machine_defaults.h macros, all in m. */
+#define EXC_GEOMETRY_SHAPE(X, POINT)                                                                      \
+    X(d1, "dh.d1", EXC_MACHINE_DH_D1, "height of the boom foot pin C above the ground")                  \
+    X(a1, "dh.a1", EXC_MACHINE_DH_A1, "boom foot pin C ahead of the swing axis")                         \
+    X(a2, "dh.a2", EXC_MACHINE_DH_A2, "boom chord C->F")                                                 \
+    X(a3_retracted, "dh.a3_retracted", EXC_MACHINE_DH_A3_RETRACTED, "arm chord F->G, telescope retracted") \
+    X(a4, "dh.a4", EXC_MACHINE_DH_A4, "bucket pin G to tooth tip")                                       \
+    X(len_min[EXC_BOOM], "cylinders.boom.Lmin", EXC_MACHINE_CYLINDERS_BOOM_LMIN, "boom cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_BOOM], "cylinders.boom.stroke", EXC_MACHINE_CYLINDERS_BOOM_STROKE, "boom cylinder stroke")  \
+    X(len_min[EXC_ARM], "cylinders.arm.Lmin", EXC_MACHINE_CYLINDERS_ARM_LMIN, "arm cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_ARM], "cylinders.arm.stroke", EXC_MACHINE_CYLINDERS_ARM_STROKE, "arm cylinder stroke")      \
+    X(len_min[EXC_TELE], "cylinders.tele.Lmin", EXC_MACHINE_CYLINDERS_TELE_LMIN, "telescopic cylinder, shortest length") \
+    X(stroke[EXC_TELE], "cylinders.tele.stroke", EXC_MACHINE_CYLINDERS_TELE_STROKE, "telescopic cylinder stroke") \
+    X(len_min[EXC_BUCKET], "cylinders.bucket.Lmin", EXC_MACHINE_CYLINDERS_BUCKET_LMIN, "bucket cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_BUCKET], "cylinders.bucket.stroke", EXC_MACHINE_CYLINDERS_BUCKET_STROKE, "bucket cylinder stroke") \
+    POINT(A_in_upper, "points.A_in_upper", EXC_MACHINE_POINTS_A_IN_UPPER, "boom cylinder base pin, upper frame") \
+    POINT(B_in_boom, "points.B_in_boom", EXC_MACHINE_POINTS_B_IN_BOOM, "boom cylinder rod pin, boom frame")   \
+    POINT(D_in_boom, "points.D_in_boom", EXC_MACHINE_POINTS_D_IN_BOOM, "arm cylinder base pin, boom frame")   \
+    POINT(E_in_outer_arm, "points.E_in_outer_arm", EXC_MACHINE_POINTS_E_IN_OUTER_ARM, "arm cylinder rod pin, outer arm frame") \
+    POINT(H_in_inner_arm, "points.H_in_inner_arm", EXC_MACHINE_POINTS_H_IN_INNER_ARM, "bucket cylinder base pin, inner arm frame") \
+    POINT(K_in_inner_arm, "points.K_in_inner_arm", EXC_MACHINE_POINTS_K_IN_INNER_ARM, "rocker pivot, inner arm frame") \
+    POINT(L_in_bucket, "points.L_in_bucket", EXC_MACHINE_POINTS_L_IN_BUCKET, "link pin on the bucket, bucket frame") \
+    X(rocker_KJ, "points.rocker_KJ", EXC_MACHINE_POINTS_ROCKER_KJ, "rocker length K->J")                 \
+    X(link_JL, "points.link_JL", EXC_MACHINE_POINTS_LINK_JL, "link length J->L")
+
 /* The machine compiled in from scenarios/machine.toml, derived and ready to use. */
 EXC_API int exc_geometry_default(exc_geometry *g, exc_violation *why);
 /* Recompute the derived members after the machine-file members were changed. Returns EXC_OK, or
