@@ -18,10 +18,13 @@ def main(argv: list[str] | None = None) -> int:
     plan.add_argument("scenario", type=Path, help="scenario file (TOML)")
     plan.add_argument("--out", type=Path, help="output directory (default results/<scenario name>/)")
     commands.add_parser("build", help="configure and build the C code (kinematics library, FMUs)")
+    commands.add_parser("validate", help="FMPy's validation of every FMU in build/fmus; non-zero exit on a problem")
     args = parser.parse_args(argv)
     try:
         if args.command == "plan":
             return _plan(args.scenario, args.out)
+        if args.command == "validate":
+            return _validate()
         return _build()
     except InputError as error:
         print(f"excavator: error: {error}", file=sys.stderr)
@@ -73,6 +76,14 @@ def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
         print(f"  {actuator:<10}{lo[i] * scale:>9.1f} {unit:<3}{hi[i] * scale:>8.1f} {unit:<3}"
               f"{plan.stroke_margin[i] * 100:>20.1f} %")
     print(f"  wrote {target}/plan.csv, plan.json, figures/")
+
+
+def _validate() -> int:
+    from .fmu_validate import print_table, validate_all
+
+    rows = validate_all(build_dir())
+    print_table(rows)
+    return int(any(problems for _, problems in rows))
 
 
 def _build() -> int:

@@ -37,6 +37,96 @@ set_target_properties(kinematics_static PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_definitions(excavator_kinematics PRIVATE EXC_KINEMATICS_SHARED)
 set_target_properties(excavator_kinematics PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
+# FMUs. add_fmu(NAME <modelIdentifier> SOURCES <model .c files> [LIBRARIES <static libraries>]
+#               [OUTPUT_DIRECTORY <dir, default build/fmus>])
+# builds build/fmus/<NAME>.fmu from a model written against fmus/common/fmu_model.h:
+#   <NAME>_describe  host program (model + fmu_describe.c) that writes modelDescription.xml, the
+#                    GUID header and documentation/index.html from the model's variable table;
+#   <NAME>           the binary (model + fmu_fmi2.c): depends on libc/libm only, exports only fmi2*;
+#   <NAME>_fmu       the zip: modelDescription.xml, binaries/linux64/<NAME>.so, sources/ (everything
+#                    needed to compile it elsewhere, listed in the XML's SourceFiles),
+#                    documentation/index.html.
+set(FMU_COMMON_DIR ${CMAKE_CURRENT_SOURCE_DIR}/common)
+set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmus)
+set(FMU_FRAMEWORK_HEADERS
+    ${FMU_COMMON_DIR}/fmu_model.h ${FMU_COMMON_DIR}/fmu_categories.h
+    ${FMU_COMMON_DIR}/fmi2/fmi2Functions.h ${FMU_COMMON_DIR}/fmi2/fmi2FunctionTypes.h
+    ${FMU_COMMON_DIR}/fmi2/fmi2TypesPlatform.h)
+
+function(add_fmu)
+    cmake_parse_arguments(FMU "" "NAME;OUTPUT_DIRECTORY" "SOURCES;LIBRARIES" ${ARGN})
+    if(NOT FMU_OUTPUT_DIRECTORY)
+        set(FMU_OUTPUT_DIRECTORY ${FMU_OUTPUT_DIR})
+    endif()
+    set(work ${CMAKE_BINARY_DIR}/fmu_work/${FMU_NAME})  # generated files
+    set(stage ${work}/stage)                             # the FMU's tree, zipped
+    list(TRANSFORM FMU_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/)
+
+    # What sources/ ships: the framework, the model and its libraries' sources with the header beside
+    # each .c, the framework's headers, the machine defaults and the generated GUID header.
+    set(compiled ${FMU_COMMON_DIR}/fmu_fmi2.c ${FMU_SOURCES})
+    foreach(library ${FMU_LIBRARIES})
+        get_target_property(library_sources ${library} SOURCES)
+        get_target_property(library_dir ${library} SOURCE_DIR)
+        foreach(source ${library_sources})
+            get_filename_component(source ${source} ABSOLUTE BASE_DIR ${library_dir})
+            list(APPEND compiled ${source})
+        endforeach()
+    endforeach()
+    list(REMOVE_DUPLICATES compiled)
+    set(shipped ${FMU_FRAMEWORK_HEADERS} ${GENERATED_DIR}/machine_defaults.h ${work}/fmu_guid.h ${compiled})
+    set(compiled_names "")
+    foreach(source ${compiled})
+        string(REGEX REPLACE "\\.c$" ".h" header ${source})
+        if(EXISTS ${header})
+            list(APPEND shipped ${header})
+        endif()
+        get_filename_component(name ${source} NAME)
+        list(APPEND compiled_names ${name})
+    endforeach()
+
+    add_executable(${FMU_NAME}_describe ${FMU_COMMON_DIR}/fmu_describe.c ${FMU_SOURCES})
+    add_dependencies(${FMU_NAME}_describe machine_defaults)
+    target_include_directories(${FMU_NAME}_describe PRIVATE ${FMU_COMMON_DIR} ${GENERATED_DIR})
+    target_link_libraries(${FMU_NAME}_describe PRIVATE ${FMU_LIBRARIES} m)
+    add_custom_command(
+        OUTPUT ${work}/modelDescription.xml ${work}/fmu_guid.h ${work}/index.html
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${work}
+        COMMAND ${FMU_NAME}_describe ${work} ${compiled_names}
+        DEPENDS ${FMU_NAME}_describe
+        COMMENT "Describing ${FMU_NAME} (modelDescription.xml, GUID)")
+
+    add_library(${FMU_NAME} SHARED ${compiled} ${work}/fmu_guid.h)
+    add_dependencies(${FMU_NAME} machine_defaults)
+    target_include_directories(${FMU_NAME} PRIVATE ${FMU_COMMON_DIR} ${FMU_COMMON_DIR}/fmi2 ${GENERATED_DIR} ${work})
+    # Only fmi2* are exported (hidden visibility, FMI2_Export); libgcc linked in, so that the
+    # binary needs nothing beyond libc and libm; no undefined symbol left for the loader to find.
+    target_link_options(${FMU_NAME} PRIVATE -static-libgcc -Wl,--no-undefined -Wl,--exclude-libs,ALL)
+    target_link_libraries(${FMU_NAME} PRIVATE ${FMU_LIBRARIES} m)
+    set_target_properties(${FMU_NAME} PROPERTIES PREFIX "" OUTPUT_NAME ${FMU_NAME}
+                                                 LIBRARY_OUTPUT_DIRECTORY ${work}/lib)
+
+    set(fmu ${FMU_OUTPUT_DIRECTORY}/${FMU_NAME}.fmu)
+    add_custom_command(
+        OUTPUT ${fmu}
+        COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage}
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/linux64 ${stage}/sources
+                ${stage}/documentation ${FMU_OUTPUT_DIRECTORY}
+        COMMAND ${CMAKE_COMMAND} -E copy ${work}/modelDescription.xml ${stage}/
+        COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}> ${stage}/binaries/linux64/${FMU_NAME}.so
+        COMMAND ${CMAKE_COMMAND} -E copy ${shipped} ${stage}/sources/
+        COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage}/documentation/
+        COMMAND ${CMAKE_COMMAND} -E chdir ${stage} ${CMAKE_COMMAND} -E tar cf ${fmu} --format=zip
+                modelDescription.xml binaries sources documentation
+        DEPENDS ${FMU_NAME} ${work}/modelDescription.xml ${work}/index.html ${shipped}
+        COMMENT "Packaging ${fmu}")
+    add_custom_target(${FMU_NAME}_fmu ALL DEPENDS ${fmu})
+endfunction()
+
+# A test model of the framework itself (tests/test_fmu_framework.py), kept apart from the machine's FMUs.
+add_fmu(NAME FmuFrameworkTest SOURCES common/fmu_framework_test.c OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/test_fmus)
+add_subdirectory(controller)
+
 
 # Each physical model builds in its own folder (after the framework above, whose functions it uses).
 foreach(model mechanics hydraulics)

@@ -1,0 +1,733 @@
+/* Build-time host program: writes an FMU's modelDescription.xml, its GUID header and
+ * documentation/index.html from the model's variable table (fmu_model.h), so the XML and the
+ * binary cannot disagree. Linked against the model's sources; run by add_fmu() in
+ * fmus/CMakeLists.txt:
+ *
+ *     <Name>_describe OUTPUT_DIR [SOURCE_FILE ...]
+ *
+ * SOURCE_FILE names the C files an importer compiles from sources/ (the XML's SourceFiles).
+ *
+ * It first checks the table against the FMI 2.0 rules (legal causality/variability/initial,
+ * start values inside their ranges, known units, consistent states and dependencies, storage
+ * inside the model struct) and fails the build with the entry at fault.
+ *
+ * The GUID is the FNV-1a 128-bit hash of the XML text written with guid="": it changes exactly when
+ * the description does. Files are rewritten only when their content changes, so an unchanged table
+ * rebuilds nothing. Host-only code: it may allocate and do I/O freely.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmu_categories.h"
+#include "fmu_model.h"
+
+static const fmu_model *model = &fmu_model_definition;
+
+/* ------------------------------------------------------------------------------------------------
+ * Units: each one a variable may name, with its exponents of the SI base units (and rad). Add one
+ * here when a model needs it; a unit missing from this table fails the build.
+ */
+typedef struct {
+    const char *name;
+    int kg, m, s, A, K, mol, cd, rad;
+} unit_definition;
+
+static const unit_definition units[] = {
+    {"1", 0, 0, 0, 0, 0, 0, 0, 0},
+    {"m", .m = 1},
+    {"m/s", .m = 1, .s = -1},
+    {"m/s2", .m = 1, .s = -2},
+    {"m2", .m = 2},
+    {"m3", .m = 3},
+    {"m3/s", .m = 3, .s = -1},
+    {"m3/rad", .m = 3, .rad = -1},
+    {"rad", .rad = 1},
+    {"rad/s", .rad = 1, .s = -1},
+    {"rad/s2", .rad = 1, .s = -2},
+    {"s", .s = 1},
+    {"1/s", .s = -1},
+    {"1/m", .m = -1},
+    {"1/rad", .rad = -1},
+    {"1/(m.s)", .m = -1, .s = -1},
+    {"1/(rad.s)", .rad = -1, .s = -1},
+    {"s/m", .s = 1, .m = -1},
+    {"s/rad", .s = 1, .rad = -1},
+    {"kg", .kg = 1},
+    {"kg/s", .kg = 1, .s = -1},
+    {"kg.m2", .kg = 1, .m = 2},
+    {"kg/m3", .kg = 1, .m = -3},
+    {"kg/s", .kg = 1, .s = -1},
+    {"N/Pa", .m = 2},
+    {"N", .kg = 1, .m = 1, .s = -2},
+    {"N/m", .kg = 1, .s = -2},
+    {"N.s/m", .kg = 1, .s = -1},
+    {"N.m", .kg = 1, .m = 2, .s = -2},
+    {"N.m/rad", .kg = 1, .m = 2, .s = -2, .rad = -1},
+    {"N.m.s/rad", .kg = 1, .m = 2, .s = -1, .rad = -1},
+    {"Pa", .kg = 1, .m = -1, .s = -2},
+    {"Pa/s", .kg = 1, .m = -1, .s = -3},
+    {"m3/(s.Pa)", .kg = -1, .m = 4, .s = 1},
+    {"Hz", .s = -1},
+    {"W", .kg = 1, .m = 2, .s = -3},
+    {"J", .kg = 1, .m = 2, .s = -2},
+};
+#define UNIT_COUNT (sizeof units / sizeof units[0])
+
+static const unit_definition *find_unit(const char *name)
+{
+    size_t i;
+    for (i = 0; i < UNIT_COUNT; ++i) {
+        if (strcmp(units[i].name, name) == 0) {
+            return &units[i];
+        }
+    }
+    return NULL;
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Failing the build
+ */
+
+static void die(const char *format, ...)
+{
+    va_list args;
+    fprintf(stderr, "%s_describe: ", model->identifier);
+    va_start(args, format);
+    vfprintf(stderr, format, args);
+    va_end(args);
+    fputc('\n', stderr);
+    exit(1);
+}
+
+static void die_at(size_t vr, const char *what)
+{
+    const char *name = model->variables[vr].name;
+    die("variable with value reference %zu (%s): %s", vr, name != NULL ? name : "no name", what);
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Growing text
+ */
+
+typedef struct {
+    char *text;
+    size_t length, capacity;
+} text_buffer;
+
+static void append(text_buffer *b, const char *format, ...)
+{
+    for (;;) {
+        va_list args;
+        int n;
+        if (b->capacity - b->length < 2) {
+            b->capacity = 2 * b->capacity + 4096;
+            b->text = realloc(b->text, b->capacity);
+            if (b->text == NULL) {
+                die("out of memory");
+            }
+        }
+        va_start(args, format);
+        n = vsnprintf(b->text + b->length, b->capacity - b->length, format, args);
+        va_end(args);
+        if (n < 0) {
+            die("formatting failed");
+        }
+        if ((size_t)n < b->capacity - b->length) {
+            b->length += (size_t)n;
+            return;
+        }
+        b->capacity = b->length + (size_t)n + 4096;
+        b->text = realloc(b->text, b->capacity);
+        if (b->text == NULL) {
+            die("out of memory");
+        }
+    }
+}
+
+/* Text as XML/HTML character data or attribute value. */
+static void append_escaped(text_buffer *b, const char *text)
+{
+    for (; *text != '\0'; ++text) {
+        switch (*text) {
+        case '&':
+            append(b, "&amp;");
+            break;
+        case '<':
+            append(b, "&lt;");
+            break;
+        case '>':
+            append(b, "&gt;");
+            break;
+        case '"':
+            append(b, "&quot;");
+            break;
+        default:
+            append(b, "%c", *text);
+        }
+    }
+}
+
+/* The shortest decimal form that reads back as the same double. */
+static const char *number(double x, char text[32])
+{
+    int digits;
+    for (digits = 15; digits < 17; ++digits) {
+        snprintf(text, 32, "%.*g", digits, x);
+        if (strtod(text, NULL) == x) {
+            return text;
+        }
+    }
+    snprintf(text, 32, "%.17g", x);
+    return text;
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Names of the enumerations as the XML spells them
+ */
+
+static const char *causality_name(fmu_causality c)
+{
+    static const char *const names[] = {"parameter", "calculatedParameter", "input", "output", "local"};
+    return names[c];
+}
+
+static const char *variability_name(fmu_variability v)
+{
+    static const char *const names[] = {"constant", "fixed", "tunable", "discrete", "continuous"};
+    return names[v];
+}
+
+static const char *initial_name(fmu_initial i)
+{
+    static const char *const names[] = {NULL, "exact", "approx", "calculated"};
+    return names[i];
+}
+
+static const char *type_element(fmu_type t)
+{
+    static const char *const names[] = {"Real", "Integer", "Boolean"};
+    return names[t];
+}
+
+static int has_start(const fmu_variable *v)
+{
+    return v->causality == FMU_INPUT || v->initial == FMU_EXACT || v->initial == FMU_APPROX;
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Checks of the table
+ */
+
+/* The legal (causality, variability, initial) combinations of FMI 2.0, section 2.2.7. */
+static int legal_combination(const fmu_variable *v)
+{
+    const fmu_variability var = v->variability;
+    const fmu_initial ini = v->initial;
+    switch (v->causality) {
+    case FMU_PARAMETER:
+        return (var == FMU_FIXED || var == FMU_TUNABLE) && ini == FMU_EXACT;
+    case FMU_CALCULATED_PARAMETER:
+        return (var == FMU_FIXED || var == FMU_TUNABLE) && (ini == FMU_CALCULATED || ini == FMU_APPROX);
+    case FMU_INPUT:
+        return (var == FMU_DISCRETE || var == FMU_CONTINUOUS) && ini == FMU_INITIAL_NONE;
+    case FMU_OUTPUT:
+        return (var == FMU_CONSTANT && ini == FMU_EXACT) ||
+               ((var == FMU_DISCRETE || var == FMU_CONTINUOUS) && ini != FMU_INITIAL_NONE);
+    case FMU_LOCAL:
+        return (var == FMU_CONSTANT && ini == FMU_EXACT) ||
+               ((var == FMU_FIXED || var == FMU_TUNABLE) && (ini == FMU_CALCULATED || ini == FMU_APPROX)) ||
+               ((var == FMU_DISCRETE || var == FMU_CONTINUOUS) && ini != FMU_INITIAL_NONE);
+    }
+    return 0;
+}
+
+static int in_range(const fmu_range *r, double x)
+{
+    if (r == NULL) {
+        return 1;
+    }
+    return (r->min_open ? x > r->min : x >= r->min) && (r->max_open ? x < r->max : x <= r->max);
+}
+
+static size_t storage_size(const fmu_variable *v)
+{
+    return v->type == FMU_REAL ? sizeof(double) : sizeof(int);
+}
+
+static int is_state(size_t vr)
+{
+    size_t i;
+    for (i = 0; i < model->variable_count; ++i) {
+        if (model->variables[i].derivative_of != NULL && *model->variables[i].derivative_of == vr) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* FMI 2.0, section 2.2.8: the knowns an Output or Derivative may depend on while running, and the
+ * knowns of an InitialUnknown. */
+static int known_while_running(size_t vr)
+{
+    return model->variables[vr].causality == FMU_INPUT || is_state(vr);
+}
+
+static int known_at_initialization(size_t vr)
+{
+    const fmu_variable *v = &model->variables[vr];
+    return v->causality == FMU_INPUT || v->initial == FMU_EXACT;
+}
+
+static int is_initial_unknown(size_t vr)
+{
+    const fmu_variable *v = &model->variables[vr];
+    size_t i;
+    if ((v->causality == FMU_OUTPUT && (v->initial == FMU_APPROX || v->initial == FMU_CALCULATED)) ||
+        v->causality == FMU_CALCULATED_PARAMETER) {
+        return 1;
+    }
+    if (v->initial != FMU_APPROX && v->initial != FMU_CALCULATED) {
+        return 0;
+    }
+    for (i = 0; i < model->variable_count; ++i) {
+        const unsigned *state = model->variables[i].derivative_of;
+        if (state != NULL && (i == vr || *state == vr)) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static void check_dependencies(size_t vr, const fmu_dependencies *d, int (*known)(size_t), const char *list)
+{
+    size_t i;
+    char what[256];
+    if (d == NULL) {
+        return;
+    }
+    for (i = 0; i < d->count; ++i) {
+        const unsigned k = d->value_references[i];
+        if (k >= model->variable_count || !known(k)) {
+            snprintf(what, sizeof what, "%s names value reference %u, which is not a known there", list, k);
+            die_at(vr, what);
+        }
+    }
+}
+
+static void check_table(void)
+{
+    const fmu_model *m = model;
+    size_t i, k, states = 0;
+    if (m->identifier == NULL || m->identifier[0] == '\0' || m->description == NULL || m->version == NULL) {
+        die("the model needs an identifier, a description and a version");
+    }
+    if (m->variables == NULL || m->variable_count == 0 || m->data_size == 0) {
+        die("the model has no variables or no data");
+    }
+    for (i = 0; i < m->variable_count; ++i) {
+        const fmu_variable *v = &m->variables[i];
+        if (v->name == NULL || v->name[0] == '\0') {
+            die_at(i, "no entry (a gap in the value references?)");
+        }
+        if (v->description == NULL || v->description[0] == '\0') {
+            die_at(i, "no description");
+        }
+        for (k = 0; k < i; ++k) {
+            if (strcmp(m->variables[k].name, v->name) == 0) {
+                die_at(i, "its name is used twice");
+            }
+        }
+        if (!legal_combination(v)) {
+            die_at(i, "illegal combination of causality, variability and initial (FMI 2.0 section 2.2.7)");
+        }
+        if (v->variability == FMU_CONTINUOUS && v->type != FMU_REAL) {
+            die_at(i, "only Real variables can be continuous");
+        }
+        if (has_start(v) && (!isfinite(v->start) || !in_range(v->range, v->start))) {
+            die_at(i, "its start value is not finite or outside its range");
+        }
+        if (v->range != NULL && !(v->range->min <= v->range->max)) {
+            die_at(i, "its range is empty");
+        }
+        if (v->unit != NULL && find_unit(v->unit) == NULL) {
+            die_at(i, "unknown unit (add it to the unit table of fmu_describe.c)");
+        }
+        if (v->offset % storage_size(v) != 0 || v->offset + storage_size(v) > m->data_size) {
+            die_at(i, "its offset does not point at a member of its type inside the model struct");
+        }
+        for (k = 0; k < i; ++k) {
+            const fmu_variable *w = &m->variables[k];
+            if (v->offset < w->offset + storage_size(w) && w->offset < v->offset + storage_size(v)) {
+                die_at(i, "its storage overlaps another variable's");
+            }
+        }
+        if (v->derivative_of != NULL) {
+            const unsigned s = *v->derivative_of;
+            ++states;
+            if (s >= m->variable_count || m->variables[s].type != FMU_REAL ||
+                m->variables[s].variability != FMU_CONTINUOUS || v->type != FMU_REAL ||
+                v->variability != FMU_CONTINUOUS) {
+                die_at(i, "a derivative and its state must both be continuous Real variables");
+            }
+            for (k = 0; k < i; ++k) {
+                if (m->variables[k].derivative_of != NULL && *m->variables[k].derivative_of == s) {
+                    die_at(i, "its state has another derivative already");
+                }
+            }
+        }
+        if (v->depends_on != NULL && v->causality != FMU_OUTPUT && v->derivative_of == NULL) {
+            die_at(i, "depends_on is for outputs and derivatives");
+        }
+        if (v->initially_depends_on != NULL && !is_initial_unknown(i)) {
+            die_at(i, "initially_depends_on is for initial unknowns (calculated outputs, states, derivatives)");
+        }
+        check_dependencies(i, v->depends_on, known_while_running, "depends_on");
+        check_dependencies(i, v->initially_depends_on, known_at_initialization, "initially_depends_on");
+    }
+    if (states > 0 && (m->evaluate == NULL || m->advance == NULL)) {
+        die("a model with continuous states needs evaluate() (derivatives) and advance() (Co-Simulation)");
+    }
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * modelDescription.xml
+ */
+
+static int compare_unsigned(const void *a, const void *b)
+{
+    const unsigned x = *(const unsigned *)a, y = *(const unsigned *)b;
+    return (x > y) - (x < y);
+}
+
+/* dependencies="..." as ScalarVariable indices (value reference + 1), ascending, each once. */
+static void append_dependencies(text_buffer *b, const fmu_dependencies *d)
+{
+    unsigned *sorted;
+    size_t i;
+    if (d == NULL) {
+        return; /* absent: depends on all knowns */
+    }
+    sorted = malloc((d->count + 1) * sizeof *sorted);
+    if (sorted == NULL) {
+        die("out of memory");
+    }
+    memcpy(sorted, d->value_references, d->count * sizeof *sorted);
+    qsort(sorted, d->count, sizeof *sorted, compare_unsigned);
+    append(b, " dependencies=\"");
+    for (i = 0; i < d->count; ++i) {
+        if (i == 0 || sorted[i] != sorted[i - 1]) {
+            append(b, i == 0 ? "%u" : " %u", sorted[i] + 1);
+        }
+    }
+    append(b, "\"");
+    free(sorted);
+}
+
+static void append_unknown(text_buffer *b, size_t vr, const fmu_dependencies *d)
+{
+    append(b, "      <Unknown index=\"%zu\"", vr + 1);
+    append_dependencies(b, d);
+    append(b, "/>\n");
+}
+
+static void append_capabilities(text_buffer *b, int argc, char **argv)
+{
+    int i;
+    append(b, " canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"false\""
+              " canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\""
+              " providesDirectionalDerivative=\"false\">\n");
+    append(b, "    <SourceFiles>\n");
+    for (i = 0; i < argc; ++i) {
+        append(b, "      <File name=\"");
+        append_escaped(b, argv[i]);
+        append(b, "\"/>\n");
+    }
+    append(b, "    </SourceFiles>\n");
+}
+
+static int unit_used(const char *name)
+{
+    size_t i;
+    for (i = 0; i < model->variable_count; ++i) {
+        if (model->variables[i].unit != NULL && strcmp(model->variables[i].unit, name) == 0) {
+            return 1;
+        }
+    }
+    return 0;
+}
+
+static void append_units(text_buffer *b)
+{
+    size_t i;
+    append(b, "  <UnitDefinitions>\n");
+    for (i = 0; i < UNIT_COUNT; ++i) {
+        const unit_definition *u = &units[i];
+        if (!unit_used(u->name)) {
+            continue;
+        }
+        append(b, "    <Unit name=\"");
+        append_escaped(b, u->name);
+        append(b, "\">\n      <BaseUnit");
+#define BASE_EXPONENT(member)                                                                       \
+    if (u->member != 0) {                                                                           \
+        append(b, " " #member "=\"%d\"", u->member);                                                \
+    }
+        BASE_EXPONENT(kg)
+        BASE_EXPONENT(m)
+        BASE_EXPONENT(s)
+        BASE_EXPONENT(A)
+        BASE_EXPONENT(K)
+        BASE_EXPONENT(mol)
+        BASE_EXPONENT(cd)
+        BASE_EXPONENT(rad)
+#undef BASE_EXPONENT
+        append(b, "/>\n    </Unit>\n");
+    }
+    append(b, "  </UnitDefinitions>\n");
+}
+
+static void append_variable(text_buffer *b, size_t vr)
+{
+    const fmu_variable *v = &model->variables[vr];
+    char text[32];
+    append(b, "    <!-- index %zu -->\n    <ScalarVariable name=\"", vr + 1);
+    append_escaped(b, v->name);
+    append(b, "\" valueReference=\"%zu\" description=\"", vr);
+    append_escaped(b, v->description);
+    append(b, "\" causality=\"%s\" variability=\"%s\"", causality_name(v->causality),
+           variability_name(v->variability));
+    if (v->initial != FMU_INITIAL_NONE) {
+        append(b, " initial=\"%s\"", initial_name(v->initial));
+    }
+    append(b, ">\n      <%s", type_element(v->type));
+    if (v->unit != NULL) {
+        append(b, " unit=\"");
+        append_escaped(b, v->unit);
+        append(b, "\"");
+    }
+    if (v->range != NULL && v->type != FMU_BOOLEAN) {
+        /* XML bounds are inclusive: an open bound is written as its limit, refused at run time. */
+        if (isfinite(v->range->min)) {
+            append(b, " min=\"%s\"", number(v->range->min, text));
+        }
+        if (isfinite(v->range->max)) {
+            append(b, " max=\"%s\"", number(v->range->max, text));
+        }
+    }
+    if (v->type == FMU_REAL && v->nominal > 0.0) {
+        append(b, " nominal=\"%s\"", number(v->nominal, text));
+    }
+    if (has_start(v)) {
+        if (v->type == FMU_REAL) {
+            append(b, " start=\"%s\"", number(v->start, text));
+        } else if (v->type == FMU_INTEGER) {
+            append(b, " start=\"%d\"", (int)v->start);
+        } else {
+            append(b, " start=\"%s\"", v->start != 0.0 ? "true" : "false");
+        }
+    }
+    if (v->derivative_of != NULL) {
+        append(b, " derivative=\"%u\"", *v->derivative_of + 1);
+    }
+    append(b, "/>\n    </ScalarVariable>\n");
+}
+
+static void append_model_structure(text_buffer *b)
+{
+    const fmu_model *m = model;
+    size_t i;
+    int any;
+    append(b, "  <ModelStructure>\n");
+    for (any = 0, i = 0; i < m->variable_count; ++i) {
+        if (m->variables[i].causality == FMU_OUTPUT) {
+            append(b, "%s", any++ ? "" : "    <Outputs>\n");
+            append_unknown(b, i, m->variables[i].depends_on);
+        }
+    }
+    append(b, "%s", any ? "    </Outputs>\n" : "");
+    for (any = 0, i = 0; i < m->variable_count; ++i) {
+        if (m->variables[i].derivative_of != NULL) {
+            append(b, "%s", any++ ? "" : "    <Derivatives>\n");
+            append_unknown(b, i, m->variables[i].depends_on);
+        }
+    }
+    append(b, "%s", any ? "    </Derivatives>\n" : "");
+    for (any = 0, i = 0; i < m->variable_count; ++i) {
+        if (is_initial_unknown(i)) {
+            append(b, "%s", any++ ? "" : "    <InitialUnknowns>\n");
+            append_unknown(b, i, m->variables[i].initially_depends_on);
+        }
+    }
+    append(b, "%s", any ? "    </InitialUnknowns>\n" : "");
+    append(b, "  </ModelStructure>\n");
+}
+
+static void append_model_description(text_buffer *b, const char *guid, int argc, char **argv)
+{
+    const fmu_model *m = model;
+    const fmu_experiment *e = &m->default_experiment;
+    char t0[32], t1[32], tol[32], step[32];
+    size_t i;
+    append(b, "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    append(b, "<!-- Generated by fmus/common/fmu_describe.c from the variable table of %s: do not edit. -->\n",
+           m->identifier);
+    append(b, "<fmiModelDescription fmiVersion=\"2.0\" modelName=\"%s\" guid=\"%s\" description=\"",
+           m->identifier, guid);
+    append_escaped(b, m->description);
+    append(b, "\" version=\"");
+    append_escaped(b, m->version);
+    append(b, "\" generationTool=\"fmus/common/fmu_describe.c\" variableNamingConvention=\"structured\""
+              " numberOfEventIndicators=\"0\">\n");
+    append(b, "  <ModelExchange modelIdentifier=\"%s\" completedIntegratorStepNotNeeded=\"true\"", m->identifier);
+    append_capabilities(b, argc, argv);
+    append(b, "  </ModelExchange>\n");
+    append(b, "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\""
+              " canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\"",
+           m->identifier);
+    append_capabilities(b, argc, argv);
+    append(b, "  </CoSimulation>\n");
+    append_units(b);
+    append(b, "  <LogCategories>\n");
+#define CATEGORY_ELEMENT(enumerator, name, description)                                             \
+    append(b, "    <Category name=\"%s\" description=\"", name);                                    \
+    append_escaped(b, description);                                                                 \
+    append(b, "\"/>\n");
+    FMU_LOG_CATEGORIES(CATEGORY_ELEMENT)
+#undef CATEGORY_ELEMENT
+    append(b, "  </LogCategories>\n");
+    append(b, "  <DefaultExperiment startTime=\"%s\" stopTime=\"%s\" tolerance=\"%s\" stepSize=\"%s\"/>\n",
+           number(e->start_time, t0), number(e->stop_time, t1), number(e->tolerance, tol),
+           number(e->step_size, step));
+    append(b, "  <ModelVariables>\n");
+    for (i = 0; i < m->variable_count; ++i) {
+        append_variable(b, i);
+    }
+    append(b, "  </ModelVariables>\n");
+    append_model_structure(b);
+    append(b, "</fmiModelDescription>\n");
+}
+
+/* FNV-1a, 128 bits (prime 2^88 + 2^8 + 0x3b), on 32-bit limbs, least significant first. */
+static void fnv1a_128(const char *text, size_t length, uint32_t h[4])
+{
+    size_t n, i;
+    h[3] = 0x6c62272eu, h[2] = 0x07bb0142u, h[1] = 0x62b82175u, h[0] = 0x6295c58du;
+    for (n = 0; n < length; ++n) {
+        uint32_t low[4], shifted[4];
+        uint64_t carry = 0;
+        h[0] ^= (unsigned char)text[n];
+        for (i = 0; i < 4; ++i) { /* h * (2^8 + 0x3b) */
+            const uint64_t p = (uint64_t)h[i] * 0x13bu + carry;
+            low[i] = (uint32_t)p;
+            carry = p >> 32;
+        }
+        shifted[0] = 0; /* h * 2^88 mod 2^128 */
+        shifted[1] = 0;
+        shifted[2] = h[0] << 24;
+        shifted[3] = (h[1] << 24) | (h[0] >> 8);
+        for (carry = 0, i = 0; i < 4; ++i) {
+            const uint64_t s = (uint64_t)low[i] + shifted[i] + carry;
+            h[i] = (uint32_t)s;
+            carry = s >> 32;
+        }
+    }
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * documentation/index.html
+ */
+
+static void append_documentation(text_buffer *b, const char *guid)
+{
+    const fmu_model *m = model;
+    size_t i;
+    char text[32];
+    append(b, "<!DOCTYPE html>\n<html>\n<head>\n<meta charset=\"utf-8\">\n<title>%s</title>\n", m->identifier);
+    append(b, "<style>body{font-family:sans-serif;max-width:70em}td,th{padding:0 .6em;text-align:left}"
+              "tr:nth-child(even){background:#eee}</style>\n</head>\n<body>\n");
+    append(b, "<h1>%s %s</h1>\n<p>", m->identifier, m->version);
+    append_escaped(b, m->description);
+    append(b, "</p>\n<p>FMI 2.0 Co-Simulation and Model Exchange; GUID %s. The equations and their sources are"
+              " documented in the C files of <code>sources/</code>; this page lists the variables of"
+              " <code>modelDescription.xml</code>, generated from the same table.</p>\n",
+           guid);
+    append(b, "<table>\n<tr><th>name</th><th>causality</th><th>variability</th><th>unit</th><th>start</th>"
+              "<th>range</th><th>description</th></tr>\n");
+    for (i = 0; i < m->variable_count; ++i) {
+        const fmu_variable *v = &m->variables[i];
+        append(b, "<tr><td><code>");
+        append_escaped(b, v->name);
+        append(b, "</code></td><td>%s</td><td>%s</td><td>", causality_name(v->causality),
+               variability_name(v->variability));
+        append_escaped(b, v->unit != NULL ? v->unit : "");
+        append(b, "</td><td>%s</td><td>", has_start(v) ? number(v->start, text) : "");
+        if (v->range != NULL) {
+            append(b, "%c%s, ", v->range->min_open ? '(' : '[', number(v->range->min, text));
+            append(b, "%s%c", number(v->range->max, text), v->range->max_open ? ')' : ']');
+        }
+        append(b, "</td><td>");
+        append_escaped(b, v->description);
+        append(b, "</td></tr>\n");
+    }
+    append(b, "</table>\n</body>\n</html>\n");
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Output
+ */
+
+static void write_if_changed(const char *directory, const char *file_name, const text_buffer *b)
+{
+    char path[4096];
+    FILE *f;
+    int same = 0;
+    snprintf(path, sizeof path, "%s/%s", directory, file_name);
+    f = fopen(path, "rb");
+    if (f != NULL) {
+        char *old = malloc(b->length + 1);
+        size_t n = old != NULL ? fread(old, 1, b->length + 1, f) : 0;
+        same = old != NULL && n == b->length && memcmp(old, b->text, b->length) == 0;
+        free(old);
+        fclose(f);
+    }
+    if (same) {
+        return;
+    }
+    f = fopen(path, "wb");
+    if (f == NULL || fwrite(b->text, 1, b->length, f) != b->length || fclose(f) != 0) {
+        die("cannot write %s", path);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    text_buffer unhashed = {NULL, 0, 0}, xml = {NULL, 0, 0}, header = {NULL, 0, 0}, html = {NULL, 0, 0};
+    uint32_t h[4];
+    char guid[64];
+    if (argc < 2) {
+        fprintf(stderr, "usage: %s OUTPUT_DIR [SOURCE_FILE ...]\n", argv[0]);
+        return 2;
+    }
+    check_table();
+    append_model_description(&unhashed, "", argc - 2, argv + 2);
+    fnv1a_128(unhashed.text, unhashed.length, h);
+    snprintf(guid, sizeof guid, "{%08lx-%04lx-%04lx-%04lx-%04lx%08lx}", (unsigned long)h[3],
+             (unsigned long)(h[2] >> 16), (unsigned long)(h[2] & 0xffffu), (unsigned long)(h[1] >> 16),
+             (unsigned long)(h[1] & 0xffffu), (unsigned long)h[0]);
+    append_model_description(&xml, guid, argc - 2, argv + 2);
+    append(&header, "/* Generated by fmus/common/fmu_describe.c for %s: do not edit. */\n", model->identifier);
+    append(&header, "#ifndef FMU_GUID_H\n#define FMU_GUID_H\n#define FMU_GUID \"%s\"\n#endif\n", guid);
+    append_documentation(&html, guid);
+    write_if_changed(argv[1], "modelDescription.xml", &xml);
+    write_if_changed(argv[1], "fmu_guid.h", &header);
+    write_if_changed(argv[1], "index.html", &html);
+    free(unhashed.text);
+    free(xml.text);
+    free(header.text);
+    free(html.text);
+    return 0;
+}

@@ -1,0 +1,143 @@
+/* The model-facing side of the FMI 2.0 framework.
+ *
+ * A model is a plain-data struct (no pointers: an FMU state is a byte copy of it, restorable in
+ * another process), one table of its variables and a few callbacks holding its equations. The
+ * framework (fmu_fmi2.c) implements every FMI 2.0 function for Co-Simulation and Model Exchange on
+ * top of them, and the host program fmu_describe.c writes modelDescription.xml, the GUID header and
+ * documentation/index.html from the same table, so there is one source of truth per FMU.
+ *
+ * A model file defines exactly one
+ *
+ *     const fmu_model fmu_model_definition = { ... };
+ *
+ * and is added to the build with one line in fmus/CMakeLists.txt:
+ *
+ *     add_fmu(NAME Controller SOURCES controller/controller.c [LIBRARIES kinematics_static])
+ *
+ * Value references are the positions in the variable table: declare an enum of them and fill the
+ * table with designated initializers ([VR_X] = {...}), so that a forgotten entry fails the build
+ * (fmu_describe checks every entry) instead of shifting the others.
+ *
+ * The framework guarantees to the callbacks: every Real the importer set is finite; parameters
+ * are inside their ranges and validate() has accepted them before initialize(), event_update(),
+ * evaluate() or advance() run; the callbacks never run inside an FMI call the state machine refuses.
+ * Callbacks must not allocate memory, use global mutable state or touch files; they report a
+ * failure by returning nonzero with a message in why[] (logged by the framework).
+ */
+#ifndef FMU_MODEL_H
+#define FMU_MODEL_H
+
+#include <math.h>
+#include <stddef.h>
+
+typedef enum { FMU_REAL, FMU_INTEGER, FMU_BOOLEAN } fmu_type; /* double, int, int (0/1) */
+
+typedef enum {
+    FMU_PARAMETER,
+    FMU_CALCULATED_PARAMETER,
+    FMU_INPUT,
+    FMU_OUTPUT,
+    FMU_LOCAL
+} fmu_causality;
+
+typedef enum { FMU_CONSTANT, FMU_FIXED, FMU_TUNABLE, FMU_DISCRETE, FMU_CONTINUOUS } fmu_variability;
+
+/* FMU_INITIAL_NONE: no initial attribute (inputs). exact/approx variables have a start value. */
+typedef enum { FMU_INITIAL_NONE, FMU_EXACT, FMU_APPROX, FMU_CALCULATED } fmu_initial;
+
+/* Allowed values of a variable; an open end excludes its bound (min/max in the XML stay inclusive,
+ * the framework refuses the bound itself). Infinite bounds are left out of the XML. */
+typedef struct {
+    double min, max;
+    int min_open, max_open;
+} fmu_range;
+
+#define FMU_AT_LEAST(lo) (&(const fmu_range){(lo), INFINITY, 0, 0})
+#define FMU_ABOVE(lo) (&(const fmu_range){(lo), INFINITY, 1, 0})
+#define FMU_BETWEEN(lo, hi) (&(const fmu_range){(lo), (hi), 0, 0})
+#define FMU_FROM_UP_TO_EXCLUDED(lo, hi) (&(const fmu_range){(lo), (hi), 0, 1})
+
+/* Which known variables (by value reference, any order) an unknown depends on. */
+typedef struct {
+    const unsigned *value_references;
+    size_t count;
+} fmu_dependencies;
+
+#define FMU_DEPENDS_ON(...)                                                                         \
+    (&(const fmu_dependencies){(const unsigned[]){__VA_ARGS__},                                     \
+                               sizeof((const unsigned[]){__VA_ARGS__}) / sizeof(unsigned)})
+#define FMU_DEPENDS_ON_NOTHING (&(const fmu_dependencies){NULL, 0})
+
+/* A derivative variable names its state: .derivative_of = FMU_DERIVATIVE_OF(VR_PRESSURE_A). */
+#define FMU_DERIVATIVE_OF(state_vr) (&(const unsigned){(state_vr)})
+
+#define FMU_NO_TIME_EVENT INFINITY
+
+typedef struct {
+    const char *name;        /* structured: "boom.command" */
+    const char *description; /* required */
+    const char *unit;        /* one of fmu_describe's unit table; NULL: none */
+    fmu_type type;
+    fmu_causality causality;
+    fmu_variability variability;
+    fmu_initial initial;
+    double start;            /* used for exact/approx variables and inputs */
+    const fmu_range *range;  /* NULL: any finite value */
+    double nominal;          /* continuous states: magnitude for the importer's error control; 0: 1 */
+    size_t offset;           /* offsetof(model struct, member): double for Real, int otherwise */
+    /* Continuous states: the derivative variable names its state (NULL: not a derivative). The
+     * state vector is the states in the table order of their derivatives. */
+    const unsigned *derivative_of;
+    /* Outputs and derivatives: the inputs and states they depend on while running (NULL: all).
+     * Initial unknowns (outputs, states and derivatives with initial calculated/approx): the
+     * knowns at initialization they depend on (inputs and exact variables such as parameters).
+     * The XML gets exactly these lists; fmu_describe refuses a dependency on a non-known. */
+    const fmu_dependencies *depends_on;
+    const fmu_dependencies *initially_depends_on;
+} fmu_variable;
+
+typedef struct {
+    double start_time, stop_time, tolerance, step_size;
+} fmu_experiment;
+
+typedef struct {
+    const char *identifier;   /* modelIdentifier, the binary's and the .fmu's name */
+    const char *description;  /* one sentence for the XML and the documentation */
+    const char *version;
+    const fmu_variable *variables;
+    size_t variable_count;
+    size_t data_size;         /* sizeof the model struct */
+    unsigned data_version;    /* change it when the struct's layout changes: old FMU states are refused */
+    fmu_experiment default_experiment;
+
+    /* All callbacks may be NULL when the model has nothing to do there. */
+
+    /* The framework has zeroed the struct and written every start value: set what else must hold
+     * before initialization (instantiate and fmi2Reset). */
+    void (*reset)(void *data);
+    /* Checks beyond each variable's own range (e.g. min < max of two parameters). Returns 0 if the
+     * parameters are valid, else nonzero with why[] naming the parameter and its allowed range. */
+    int (*validate)(const void *data, char *why, size_t why_size);
+    /* Calculated variables and internal states at start_time from parameters and inputs. May run
+     * more than once (whenever the importer reads a calculated value during initialization), so it
+     * sets rather than updates. Returns the first time event (FMU_NO_TIME_EVENT: none). */
+    double (*initialize)(void *data, double start_time);
+    /* Continuous-time equations: outputs, locals and state derivatives from the states, inputs and
+     * parameters at this time. Called lazily before a calculated value is read. */
+    void (*evaluate)(void *data, double time);
+    /* Discrete-time equations at an event instant. time_event_due: the time event this model
+     * announced last is due now (within the framework's time tolerance); otherwise another event
+     * (ME: the importer's) occurs and the model updates only what it must. Returns the next time
+     * event, which must lie after this one (FMU_NO_TIME_EVENT: none). */
+    double (*event_update)(void *data, double time, int time_event_due);
+    /* Co-Simulation with continuous states: integrate the states from t_from to t_to; the framework
+     * splits fmi2DoStep at time events, so none lies inside. tolerance: the importer's relative
+     * tolerance (fmi2SetupExperiment) or the default experiment's. Returns 0 on success; on
+     * failure nonzero and why[]: the framework restores the struct to t_from and returns
+     * fmi2Discard. Required when the table has states. */
+    int (*advance)(void *data, double t_from, double t_to, double tolerance, char *why, size_t why_size);
+} fmu_model;
+
+extern const fmu_model fmu_model_definition;
+
+#endif

@@ -1,0 +1,301 @@
+/* Controller FMU: one sampled nonlinear PID loop per actuator (swing, boom, arm, tele, bucket),
+ * like the paper's lower computer: it reads the measurement at each sample instant, computes the
+ * valve command and holds it until the next sample.
+ *
+ * Control law (machine.toml [controller]; the paper names the constants ap, bp, cp, ai, ad):
+ *
+ *     u = kp(e)*e + ki(e)*integral(e) + kd*de/dt,
+ *     kp(e) = ap + bp*(1 - sech(cp*e)),  ki(e) = ai*sech(ci*e),  kd = ad,
+ *
+ * so the proportional gain grows from ap at zero error to ap + bp at large error, and the integral
+ * gain fades from ai with the error (integrating only near the target). e = reference - measured,
+ * in m for the cylinders (measured: pin-to-pin length) and rad for the swing (measured: upper-frame
+ * angle, not wrapped: the planner gives continuous references inside [-pi, pi]). A positive command
+ * extends the cylinder or turns the swing towards positive angles.
+ *
+ * Discrete-time update at sample k, time t_k = t_0 + k*Ts (t_0: start time, Ts: sample_time), with
+ * r_k, rdot_k, y_k the reference, reference_rate and measurement at t_k:
+ *
+ *  (1) e_k = r_k - y_k
+ *  (2) d_k = a*d_{k-1} + (1 - a)*(y_k - y_{k-1})/Ts,  a = tf/(tf + Ts)
+ *      the measured rate through the first-order filter tf*d' + d = y' (backward Euler; tf = 0 is
+ *      the plain backward difference). On the measurement, not the error, so that a reference step
+ *      gives no derivative kick.
+ *  (3) v_k = kp(e_k)*e_k + ki(e_k)*I_k - ad*d_k + kff*rdot_k
+ *      kff: velocity feedforward in command per (m/s) or per (rad/s); 0 disables it.
+ *  (4) u_k = clamp(w(v_k), -1, 1), with the dead-band compensation
+ *          w(v) = sign(v)*(s + (1 - s)*|v|)        for |v| >= b,
+ *          w(v) = v*(s + (1 - s)*b)/b              for |v| < b   (b > 0; b = 0: w(0) = 0)
+ *      The valve spool opens nothing for |u| <= s (spool_overlap, the hydraulics' machine.toml
+ *      hydraulics.spool_overlap), so w makes the opening, proportional to (|u| - s)/(1 - s), equal
+ *      to |v|. Below b (spool_overlap_ramp) w runs linearly through zero instead of jumping from
+ *      -s to +s: round-off in the measurement (a derivative of 1e-14) would otherwise toggle the
+ *      command between -s and +s at rest.
+ *  (5) I_{k+1} = I_k + Ts*e_k, except when the command is saturated and the error would drive it
+ *      further (v_k > 1 and e_k > 0, or v_k < -1 and e_k < 0): then I_{k+1} = I_k (anti-windup by
+ *      conditional integration).
+ *  (6) u_k is held on [t_k, t_{k+1}).
+ *
+ * Start: at t_0 (fmi2ExitInitializationMode) I_0 = 0, d_{-1} = 0, y_{-1} = y_0, and sample 0 is
+ * taken from the inputs set during initialization. Model Exchange: each later sample is a time
+ * event (nextEventTime = t_{k+1}), taken in fmi2NewDiscreteStates from the inputs set at t_k.
+ * Co-Simulation: fmi2DoStep(t, h) takes every sample with t < t_k <= t + h (within the framework's
+ * time tolerance) from the inputs set for that step, so the command read after the step is the one
+ * held from t + h on.
+ */
+#include <math.h>
+#include <stddef.h>
+
+#include "fmu_model.h"
+#include "machine_defaults.h"
+
+enum { SWING, BOOM, ARM, TELE, BUCKET, CHANNEL_COUNT };
+
+typedef struct {
+    /* inputs */
+    double reference;         /* r: planned position, m or rad */
+    double reference_rate;    /* rdot: its rate, m/s or rad/s */
+    double measured;          /* y: cylinder length (m) or swing angle (rad) */
+    /* output */
+    double command;           /* u: valve command, 1 */
+    /* parameters */
+    double ap, bp, cp, ai, ci, ad, kff, tf;
+    /* discrete states */
+    double integral;          /* I_k */
+    double rate_estimate;     /* d_{k-1}, then d_k */
+    double previous_measured; /* y_{k-1} */
+} channel;
+
+typedef struct {
+    double sample_time;        /* Ts */
+    double spool_overlap;      /* s */
+    double spool_overlap_ramp; /* b */
+    channel channels[CHANNEL_COUNT];
+    double first_sample_time; /* t_0 */
+    long sample_index;        /* k of the last sample taken */
+} controller;
+
+static double sech(double x)
+{
+    return 1.0 / cosh(x); /* cosh overflows to inf for |x| > 710: sech -> 0, as it should */
+}
+
+/* (4) w(v): the command that opens the spool by |v| beyond its overlap, ramped to zero below |v| = ramp. */
+static double compensate_dead_band(double v, double overlap, double ramp)
+{
+    if (fabs(v) < ramp) {
+        return v * (overlap + (1.0 - overlap) * ramp) / ramp;
+    }
+    if (v > 0.0) {
+        return overlap + (1.0 - overlap) * v;
+    }
+    if (v < 0.0) {
+        return -overlap + (1.0 - overlap) * v;
+    }
+    return 0.0;
+}
+
+static double clamp_to_unit(double u)
+{
+    return u > 1.0 ? 1.0 : u < -1.0 ? -1.0 : u;
+}
+
+/* One sample of one loop: steps (1) to (5) of the header. */
+static void sample(channel *ch, const controller *c)
+{
+    const double sample_time = c->sample_time;
+    const double error = ch->reference - ch->measured;
+    const double lag = ch->tf / (ch->tf + sample_time);
+    const double kp = ch->ap + ch->bp * (1.0 - sech(ch->cp * error));
+    const double ki = ch->ai * sech(ch->ci * error);
+    double unsaturated;
+    int winding_up;
+    ch->rate_estimate = lag * ch->rate_estimate + (1.0 - lag) * (ch->measured - ch->previous_measured) / sample_time;
+    unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + ch->kff * ch->reference_rate;
+    ch->command = clamp_to_unit(compensate_dead_band(unsaturated, c->spool_overlap, c->spool_overlap_ramp));
+    winding_up = (unsaturated > 1.0 && error > 0.0) || (unsaturated < -1.0 && error < 0.0);
+    if (!winding_up) {
+        ch->integral += sample_time * error;
+    }
+    ch->previous_measured = ch->measured;
+}
+
+static double sample_instant(const controller *c, long k)
+{
+    return c->first_sample_time + (double)k * c->sample_time;
+}
+
+static double initialize(void *data, double start_time)
+{
+    controller *c = (controller *)data;
+    int i;
+    c->first_sample_time = start_time;
+    c->sample_index = 0;
+    for (i = 0; i < CHANNEL_COUNT; ++i) {
+        channel *ch = &c->channels[i];
+        ch->integral = 0.0;
+        ch->rate_estimate = 0.0;
+        ch->previous_measured = ch->measured;
+        sample(ch, c);
+    }
+    return sample_instant(c, 1);
+}
+
+/* Time events are the sample instants; any other event leaves the held commands alone. */
+static double event_update(void *data, double time, int sample_due)
+{
+    controller *c = (controller *)data;
+    int i;
+    (void)time; /* the sample instant is t_k by construction; time is t_k up to round-off */
+    if (sample_due) {
+        c->sample_index += 1;
+        for (i = 0; i < CHANNEL_COUNT; ++i) {
+            sample(&c->channels[i], c);
+        }
+    }
+    return sample_instant(c, c->sample_index + 1);
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Variables. Value reference = position: the controller-wide parameters, then per channel (in the
+ * order above) the variables below.
+ */
+enum {
+    REFERENCE,
+    REFERENCE_RATE,
+    MEASURED,
+    COMMAND,
+    AP,
+    BP,
+    CP,
+    AI,
+    CI,
+    AD,
+    KFF,
+    TF,
+    CHANNEL_VARIABLE_COUNT
+};
+enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIABLE_COUNT };
+#define VR(ch, variable) (CONTROLLER_VARIABLE_COUNT + (ch)*CHANNEL_VARIABLE_COUNT + (variable))
+#define VARIABLE_COUNT VR(CHANNEL_COUNT, 0)
+
+/* Units of a cylinder channel (position in m) and of the swing channel (position in rad). */
+#define M_POSITION "m"
+#define M_RATE "m/s"
+#define M_PER_POSITION "1/m"
+#define M_PER_POSITION_TIME "1/(m.s)"
+#define M_TIME_PER_POSITION "s/m"
+#define RAD_POSITION "rad"
+#define RAD_RATE "rad/s"
+#define RAD_PER_POSITION "1/rad"
+#define RAD_PER_POSITION_TIME "1/(rad.s)"
+#define RAD_TIME_PER_POSITION "s/rad"
+
+#define MEMBER(ch, member) offsetof(controller, channels[ch].member)
+#define MID_STROKE(CYLINDER)                                                                        \
+    (EXC_MACHINE_CYLINDERS_##CYLINDER##_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_##CYLINDER##_STROKE)
+
+#define INPUT(name_, description_, unit_, start_, offset_)                                          \
+    {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
+     .causality = FMU_INPUT, .variability = FMU_CONTINUOUS, .start = start_, .offset = offset_}
+#define TUNABLE(name_, description_, unit_, start_, range_, offset_)                                \
+    {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
+     .causality = FMU_PARAMETER, .variability = FMU_TUNABLE, .initial = FMU_EXACT, .start = start_, \
+     .range = range_, .offset = offset_}
+#define GAIN(name_, description_, unit_, start_, offset_)                                           \
+    TUNABLE(name_, description_, unit_, start_, FMU_AT_LEAST(0.0), offset_)
+
+/* One channel's entries. channel_name: "boom"; measured_name: "length" or "angle"; U: M or RAD; GAINS: the
+ * machine.toml [controller] table (CYLINDER or SWING) its seed gains come from. */
+#define CHANNEL_VARIABLES(ch, channel_name, measured_name, measured_description, measured_start, U, GAINS)       \
+    [VR(ch, REFERENCE)] = INPUT(channel_name ".reference", "planned position (master)", U##_POSITION,      \
+                                measured_start, MEMBER(ch, reference)),                             \
+    [VR(ch, REFERENCE_RATE)] = INPUT(channel_name ".reference_rate",                                        \
+                                     "rate of the planned position, for the feedforward (master)", \
+                                     U##_RATE, 0.0, MEMBER(ch, reference_rate)),                    \
+    [VR(ch, MEASURED)] = INPUT(channel_name "." measured_name, measured_description, U##_POSITION,              \
+                               measured_start, MEMBER(ch, measured)),                               \
+    [VR(ch, COMMAND)] =                                                                             \
+        {.name = channel_name ".command",                                                                   \
+         .description = "valve command held between samples; + extends the cylinder / turns the "  \
+                        "swing positive",                                                           \
+         .unit = "1",                                                                               \
+         .type = FMU_REAL,                                                                          \
+         .causality = FMU_OUTPUT,                                                                   \
+         .variability = FMU_DISCRETE,                                                               \
+         .initial = FMU_CALCULATED,                                                                 \
+         .range = FMU_BETWEEN(-1.0, 1.0),                                                           \
+         .offset = MEMBER(ch, command),                                                             \
+         .depends_on = FMU_DEPENDS_ON(VR(ch, REFERENCE), VR(ch, REFERENCE_RATE), VR(ch, MEASURED)), \
+         .initially_depends_on = FMU_DEPENDS_ON(VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, VR(ch, REFERENCE), \
+                                                VR(ch, REFERENCE_RATE), VR(ch, MEASURED), VR(ch, AP), \
+                                                VR(ch, BP), VR(ch, CP), VR(ch, KFF))},              \
+    [VR(ch, AP)] = GAIN(channel_name ".ap", "kp(e) = ap + bp*(1 - sech(cp*e)): proportional gain at zero error", \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AP, MEMBER(ch, ap)),     \
+    [VR(ch, BP)] = GAIN(channel_name ".bp", "kp(e) = ap + bp*(1 - sech(cp*e)): added proportional gain at large error", \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_BP, MEMBER(ch, bp)),     \
+    [VR(ch, CP)] = GAIN(channel_name ".cp", "kp(e) = ap + bp*(1 - sech(cp*e)): how fast kp grows with the error", \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, MEMBER(ch, cp)),     \
+    [VR(ch, AI)] = GAIN(channel_name ".ai", "ki(e) = ai*sech(ci*e): integral gain at zero error",           \
+                        U##_PER_POSITION_TIME, EXC_MACHINE_CONTROLLER_##GAINS##_AI, MEMBER(ch, ai)), \
+    [VR(ch, CI)] = GAIN(channel_name ".ci",                                                                 \
+                        "ki(e) = ai*sech(ci*e): how fast ki fades with the error (default: the "    \
+                        "machine file's cp; set it with cp when sweeping cp)",                      \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, MEMBER(ch, ci)),     \
+    [VR(ch, AD)] = GAIN(channel_name ".ad", "kd = ad: derivative gain, on the filtered measured rate",      \
+                        U##_TIME_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AD, MEMBER(ch, ad)), \
+    [VR(ch, KFF)] = GAIN(channel_name ".kff", "velocity feedforward kff*reference_rate; 0 disables it",     \
+                         U##_TIME_PER_POSITION, 0.0, MEMBER(ch, kff)),                              \
+    [VR(ch, TF)] = GAIN(channel_name ".tf", "time constant of the first-order filter on the measured rate", \
+                        "s", EXC_MACHINE_CONTROLLER_DERIVATIVE_FILTER_TIME,        \
+                        MEMBER(ch, tf))
+
+static const fmu_variable variables[VARIABLE_COUNT] = {
+    [VR_SAMPLE_TIME] = {.name = "sample_time",
+                        .description = "sample period of all loops; each sample is a time event",
+                        .unit = "s",
+                        .type = FMU_REAL,
+                        .causality = FMU_PARAMETER,
+                        .variability = FMU_FIXED,
+                        .initial = FMU_EXACT,
+                        .start = EXC_MACHINE_CONTROLLER_SAMPLE_TIME,
+                        .range = FMU_ABOVE(0.0),
+                        .offset = offsetof(controller, sample_time)},
+    [VR_SPOOL_OVERLAP] = TUNABLE("spool_overlap",
+                                 "valve dead band compensated: the command fraction that opens no spool "
+                                 "(match the hydraulics' spool_overlap; 0 disables)",
+                                 "1", EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                 offsetof(controller, spool_overlap)),
+    [VR_SPOOL_OVERLAP_RAMP] = TUNABLE("spool_overlap_ramp",
+                                      "below this |command| the dead-band compensation ramps linearly to 0 "
+                                      "(no jump between -spool_overlap and +spool_overlap); 0: the exact jump",
+                                      "1", EXC_MACHINE_CONTROLLER_SPOOL_OVERLAP_RAMP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                      offsetof(controller, spool_overlap_ramp)),
+    CHANNEL_VARIABLES(SWING, "swing", "angle", "measured upper-frame angle (mechanics)", 0.0, RAD, SWING),
+    CHANNEL_VARIABLES(BOOM, "boom", "length", "measured pin-to-pin cylinder length (mechanics)",
+                      MID_STROKE(BOOM), M, CYLINDER),
+    CHANNEL_VARIABLES(ARM, "arm", "length", "measured pin-to-pin cylinder length (mechanics)", MID_STROKE(ARM),
+                      M, CYLINDER),
+    CHANNEL_VARIABLES(TELE, "tele", "length", "measured pin-to-pin cylinder length (mechanics)",
+                      MID_STROKE(TELE), M, CYLINDER),
+    CHANNEL_VARIABLES(BUCKET, "bucket", "length", "measured pin-to-pin cylinder length (mechanics)",
+                      MID_STROKE(BUCKET), M, CYLINDER),
+};
+
+const fmu_model fmu_model_definition = {
+    .identifier = "Controller",
+    .description = "Sampled nonlinear PID per actuator (swing, boom, arm, tele, bucket): derivative on the "
+                   "filtered measurement, conditional-integration anti-windup, velocity feedforward and valve "
+                   "dead-band compensation; commands in [-1, 1]",
+    .version = "1.0",
+    .variables = variables,
+    .variable_count = VARIABLE_COUNT,
+    .data_size = sizeof(controller),
+    .data_version = 1,
+    .default_experiment = {.start_time = 0.0,
+                           .stop_time = 10.0,
+                           .tolerance = 1e-6,
+                           .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
+    .initialize = initialize,
+    .event_update = event_update,
+};

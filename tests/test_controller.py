@@ -1,0 +1,476 @@
+"""Controller FMU: the sampled nonlinear PID of machine.toml [controller], checked against an
+independent recomputation of the discrete-time law documented in fmus/controller/controller.c,
+and its behaviours one by one (hold between samples, dead-band compensation, feedforward,
+derivative on the measurement, anti-windup, clamp), in Co-Simulation and Model Exchange.
+
+Tolerances: the recomputation performs the same IEEE operations, so commands agree to 1e-12.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+
+import numpy as np
+import pytest
+
+from fmpy.fmi1 import FMICallException
+
+from fmu_helpers import ROOT, Instance, fails, fmu_path, model_description
+
+CHANNELS = ("swing", "boom", "arm", "tele", "bucket")
+CYLINDERS = CHANNELS[1:]
+GAIN_NAMES = ("ap", "bp", "cp", "ai", "ci", "ad", "kff", "tf")
+MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding="utf-8"))
+SAMPLE_TIME = MACHINE["controller"]["sample_time"]
+OVERLAP = MACHINE["hydraulics"]["spool_overlap"]
+RAMP = MACHINE["controller"]["spool_overlap_ramp"]
+MACRO_STEP = 1e-3
+TOL = 1e-12
+
+
+def measured(channel: str) -> str:
+    return "swing.angle" if channel == "swing" else f"{channel}.length"
+
+
+def mid_stroke(cylinder: str) -> float:
+    c = MACHINE["cylinders"][cylinder]
+    return c["Lmin"] + 0.5 * c["stroke"]
+
+
+# ---- the law, recomputed from its documentation in controller.c ------------------------------
+
+def sech(x: float) -> float:
+    return 0.0 if abs(x) > 700.0 else 1.0 / math.cosh(x)
+
+
+def compensated(v: float, overlap: float, ramp: float) -> float:
+    if abs(v) < ramp:
+        return v * (overlap + (1.0 - overlap) * ramp) / ramp
+    return 0.0 if v == 0.0 else math.copysign(overlap + (1.0 - overlap) * abs(v), v)
+
+
+class Law:
+    """The law one sample at a time: sample(r_k, rdot_k, y_k) -> u_k."""
+
+    def __init__(self, gains: dict[str, float], sample_time: float = SAMPLE_TIME, overlap: float = OVERLAP,
+                 ramp: float = RAMP):
+        self.g, self.ts, self.overlap, self.ramp = gains, sample_time, overlap, ramp
+        self.integral, self.rate, self.previous = 0.0, 0.0, None
+
+    def sample(self, r: float, rdot: float, y: float) -> float:
+        g, ts = self.g, self.ts
+        if self.previous is None:
+            self.previous = y                                                             # y_{-1} = y_0
+        lag = g["tf"] / (g["tf"] + ts)
+        e = r - y                                                                         # (1)
+        self.rate = lag * self.rate + (1.0 - lag) * (y - self.previous) / ts              # (2)
+        v = ((g["ap"] + g["bp"] * (1.0 - sech(g["cp"] * e))) * e
+             + g["ai"] * sech(g["ci"] * e) * self.integral - g["ad"] * self.rate + g["kff"] * rdot)  # (3)
+        u = min(1.0, max(-1.0, compensated(v, self.overlap, self.ramp)))                 # (4)
+        if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0)):
+            self.integral += ts * e                                                       # (5)
+        self.previous = y
+        return u
+
+
+def law(gains: dict[str, float], r, rdot, y, **settings) -> np.ndarray:
+    """u_k for inputs r[k], rdot[k], y[k] at samples k = 0, 1, ..."""
+    stepper = Law(gains, **settings)
+    return np.array([stepper.sample(a, b, c) for a, b, c in zip(r, rdot, y)])
+
+
+def machine_gains(channel: str) -> dict[str, float]:
+    seed = MACHINE["controller"]["swing" if channel == "swing" else "cylinder"]
+    return {**{k: seed[k] for k in ("ap", "bp", "cp", "ai", "ad")}, "ci": seed["cp"], "kff": 0.0,
+            "tf": MACHINE["controller"]["derivative_filter_time"]}
+
+
+def gains_of(inst: Instance, channel: str) -> dict[str, float]:
+    return dict(zip(GAIN_NAMES, inst.get(*(f"{channel}.{k}" for k in GAIN_NAMES))))
+
+
+# ---- drivers -------------------------------------------------------------------------------------
+
+def signals(channel: str, t: np.ndarray) -> dict[str, np.ndarray]:
+    """Smooth reference and a lagging, noisy-looking measurement around mid-stroke (or 0 rad)."""
+    base, scale = (0.0, 2.0) if channel == "swing" else (mid_stroke(channel), 1.0)  # swing gains are lower
+    return {
+        f"{channel}.reference": base + scale * (0.05 * np.sin(3.0 * t) + 0.05 * (t > 0.1)),
+        f"{channel}.reference_rate": scale * 0.15 * np.cos(3.0 * t),
+        measured(channel): base + scale * (0.045 * np.sin(3.0 * t - 0.4) + 0.002 * np.sin(157.0 * t)),
+    }
+
+
+def inputs_at(channel: str, t: float) -> dict[str, float]:
+    return {k: float(v) for k, v in signals(channel, np.array(t)).items()}
+
+
+def run_cs(inst: Instance, channel: str, n_steps: int, h: float = MACRO_STEP) -> np.ndarray:
+    """Master-style loop: inputs at t, doStep(t, h); returns the command after each step."""
+    inst.start(**inputs_at(channel, 0.0))
+    out = []
+    vr_in = inst.vr(*signals(channel, np.zeros(1)))
+    vr_out = inst.vr(f"{channel}.command")
+    for n in range(n_steps):
+        t = n * h
+        inst.fmu.setReal(vr_in, list(inputs_at(channel, t).values()))
+        inst.fmu.doStep(t, h)
+        out.append(inst.fmu.getReal(vr_out)[0])
+    return np.array(out)
+
+
+def expected_cs(gains, channel: str, n_steps: int, h: float = MACRO_STEP) -> np.ndarray:
+    """A sample at the end of a step takes the inputs held over that step (controller.c header)."""
+    per_sample = int(round(SAMPLE_TIME / h))
+    samples = n_steps // per_sample + 1
+    t_inputs = np.array([0.0] + [k * SAMPLE_TIME - h for k in range(1, samples)])
+    s = signals(channel, t_inputs)
+    u = law(gains, s[f"{channel}.reference"], s[f"{channel}.reference_rate"], s[measured(channel)])
+    return np.array([u[(n + 1) // per_sample] for n in range(n_steps)])
+
+
+# ---- tests ---------------------------------------------------------------------------------------
+
+def test_interface_matches_the_contract():
+    md = model_description("Controller")
+    assert md.coSimulation.modelIdentifier == md.modelExchange.modelIdentifier == "Controller"
+    v = {x.name: x for x in md.modelVariables}
+    for a in CHANNELS:
+        unit = "rad" if a == "swing" else "m"
+        for name, u in ((f"{a}.reference", unit), (f"{a}.reference_rate", f"{unit}/s"), (measured(a), unit)):
+            assert v[name].causality == "input" and v[name].unit == u, name
+        command = v[f"{a}.command"]
+        assert (command.causality, command.variability, command.unit) == ("output", "discrete", "1")
+        assert (float(command.min), float(command.max)) == (-1.0, 1.0)
+        for k in GAIN_NAMES:
+            p = v[f"{a}.{k}"]
+            assert p.causality == "parameter" and p.variability == "tunable" and p.unit, p.name
+
+
+def test_start_values_come_from_the_machine_file():
+    v = {x.name: x for x in model_description("Controller").modelVariables}
+    assert float(v["sample_time"].start) == SAMPLE_TIME
+    assert float(v["spool_overlap"].start) == OVERLAP
+    for a in CHANNELS:
+        for k, value in machine_gains(a).items():
+            assert float(v[f"{a}.{k}"].start) == value, f"{a}.{k}"
+    for c in CYLINDERS:
+        assert float(v[f"{c}.length"].start) == pytest.approx(mid_stroke(c), abs=1e-15)
+        assert float(v[f"{c}.reference"].start) == float(v[f"{c}.length"].start)
+
+
+def test_xml_and_the_binary_variable_table_agree():
+    """The binary's compiled table against the shipped XML: value references, start values, and
+    causality/variability as the binary enforces them."""
+    md = model_description("Controller")
+    variables = md.modelVariables
+    assert sorted(v.valueReference for v in variables) == list(range(len(variables)))
+    inst = Instance()
+    inst.fmu.setupExperiment(startTime=0.0)
+    inst.fmu.enterInitializationMode()
+    with_start = [v for v in variables if v.start is not None]
+    assert len(with_start) == len(variables) - len(CHANNELS)  # all but the commands
+    assert inst.fmu.getReal([v.valueReference for v in with_start]) == [float(v.start) for v in with_start]
+    assert fails(inst.fmu.getReal, [len(variables)]) == 3, "one past the last value reference is no variable"
+    inst.free()
+    for kind, may_set in (("CS", lambda v: v.causality == "input" or v.variability == "tunable"),
+                          ("ME", lambda v: v.causality == "input" and v.variability == "continuous")):
+        inst = Instance(kind=kind)  # CS: between steps; ME: in Continuous-Time Mode
+        inst.start()
+        for v in variables:
+            try:
+                inst.fmu.setReal([v.valueReference], [float(v.start) if v.start is not None else 0.0])
+                accepted = True
+            except FMICallException:
+                accepted = False
+                inst.fmu.reset()
+                inst.start()
+            assert accepted == may_set(v), (kind, v.name, v.causality, v.variability)
+        inst.free()
+
+
+@pytest.mark.parametrize("channel", CHANNELS)
+def test_cs_commands_equal_the_documented_law(channel):
+    inst = Instance()
+    inst.set_named({f"{channel}.kff": 1.5})
+    n = 600
+    u = run_cs(inst, channel, n)
+    expected = expected_cs(gains_of(inst, channel), channel, n)
+    np.testing.assert_allclose(u, expected, rtol=0, atol=TOL)
+    assert np.any(np.abs(u) == 1.0) and np.count_nonzero(np.abs(u) < 1.0) > n // 3, \
+        "the signals exercise both the saturated and the linear range"
+    inst.free()
+
+
+def test_me_commands_equal_the_documented_law():
+    channel = "arm"
+    inst = Instance(kind="ME")
+    inst.start(**inputs_at(channel, 0.0))
+    assert inst.event_info[4] and inst.event_info[5] == pytest.approx(SAMPLE_TIME, abs=1e-15)
+    vr_in = inst.vr(*inputs_at(channel, 0.0))
+    vr_out = inst.vr(f"{channel}.command")
+    times, u = [0.0], [inst.fmu.getReal(vr_out)[0]]
+    next_event = inst.event_info[5]
+    for _ in range(200):
+        t = next_event
+        inst.fmu.setTime(t)
+        inst.fmu.setReal(vr_in, list(inputs_at(channel, t).values()))
+        inst.fmu.enterEventMode()
+        info = inst.fmu.newDiscreteStates()
+        inst.fmu.enterContinuousTimeMode()
+        assert info[0] == 0 and info[3] == 0 and info[4]  # settled, no states, next event known
+        next_event = info[5]
+        assert next_event == pytest.approx(t + SAMPLE_TIME, abs=1e-12)
+        times.append(t)
+        u.append(inst.fmu.getReal(vr_out)[0])
+    s = signals(channel, np.array(times))
+    expected = law(gains_of(inst, channel), s[f"{channel}.reference"], s[f"{channel}.reference_rate"],
+                   s[measured(channel)])
+    np.testing.assert_allclose(u, expected, rtol=0, atol=TOL)
+    inst.free()
+
+
+def test_command_is_held_between_samples():
+    inst = Instance()
+    u = run_cs(inst, "boom", 400)
+    inst.free()
+    changes = np.flatnonzero(np.diff(u)) + 1  # step index after which the command differs
+    assert len(changes) > 50
+    per_sample = int(round(SAMPLE_TIME / MACRO_STEP))
+    assert np.all((changes + 1) % per_sample == 0), "the command may change only at sample instants"
+
+
+def one_sample(inst: Instance, channel: str, **inputs: float) -> float:
+    """Sample 0 (taken at initialization) for the given inputs."""
+    inst.start(**{f"{channel}.{k}" if "." not in k else k: v for k, v in inputs.items()})
+    return inst.get(f"{channel}.command")[0]
+
+
+def proportional_only(inst: Instance, channel: str, ap: float = 1.0) -> None:
+    values = {f"{channel}.{k}": 0.0 for k in GAIN_NAMES}
+    values[f"{channel}.ap"] = ap
+    inst.set_named(values)
+
+
+@pytest.mark.parametrize("overlap, ramp", [(OVERLAP, RAMP), (OVERLAP, 0.0), (0.0, 0.0), (0.3, 0.05)])
+@pytest.mark.parametrize("error", [0.3, -0.3, 0.04, 1e-4, -1e-6, 1e-15, 0.0, 0.95, 2.0, -5.0])
+def test_dead_band_compensation_and_clamp(overlap, ramp, error):
+    inst = Instance()
+    proportional_only(inst, "tele")
+    inst.set(spool_overlap=overlap, spool_overlap_ramp=ramp)
+    base = mid_stroke("tele")
+    u = one_sample(inst, "tele", reference=base + error, length=base)
+    e = (base + error) - base  # the error in floating point, as the FMU sees it; v = ap*e = e
+    if abs(e) >= ramp:
+        expected = 0.0 if e == 0.0 else math.copysign(min(1.0, overlap + (1.0 - overlap) * abs(e)), e)
+    else:  # linear through zero, continuous at |v| = ramp
+        expected = e / ramp * (overlap + (1.0 - overlap) * ramp)
+    assert u == pytest.approx(expected, rel=1e-12, abs=1e-300)
+    assert -1.0 <= u <= 1.0
+    inst.free()
+
+
+def test_round_off_in_the_measurement_does_not_toggle_the_command():
+    """At rest, a measurement that jitters by one ulp must not flip the command between -s and +s."""
+    inst = Instance()
+    base = mid_stroke("boom")
+    inst.start(boom_reference=base, boom_length=base)
+    vr = inst.vr("boom.length", "boom.command")
+    worst = 0.0
+    for n in range(200):
+        inst.fmu.setReal(vr[:1], [base + (4.4e-16 if n % 7 in (1, 4) else 0.0)])
+        inst.fmu.doStep(n * MACRO_STEP, MACRO_STEP)
+        worst = max(worst, abs(inst.fmu.getReal(vr[1:])[0]))
+    assert worst < 1e-9
+    inst.free()
+
+
+def test_velocity_feedforward_per_unit_rate():
+    inst = Instance()
+    proportional_only(inst, "swing", ap=0.0)
+    inst.set(swing_kff=2.0)
+    u = one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=0.1)
+    assert u == pytest.approx(OVERLAP + (1.0 - OVERLAP) * 0.2, abs=TOL)
+    inst.free()
+    inst = Instance()
+    proportional_only(inst, "swing", ap=0.0)
+    assert one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=0.1) == 0.0, "kff = 0 disables it"
+    inst.free()
+
+
+@pytest.mark.parametrize("tf", [0.0, 0.02])
+def test_derivative_acts_on_the_filtered_measurement_only(tf):
+    inst = Instance()
+    values = {f"bucket.{k}": 0.0 for k in GAIN_NAMES}
+    values.update({"bucket.ad": 1.0, "bucket.tf": tf})
+    inst.set_named(values)
+    base, slope, ramp_start = mid_stroke("bucket"), 0.02, 0.1
+
+    def inputs(t):  # a reference step at 0.05 s (no kick expected), a measured ramp from 0.1 s
+        return [base + 0.1 * (t >= 0.05), base + slope * max(0.0, t - ramp_start)]
+
+    inst.start(bucket_reference=base, bucket_length=base)
+    vr = inst.vr("bucket.reference", "bucket.length", "bucket.command")
+    times = np.arange(800) * MACRO_STEP
+    out = []
+    for t in times:
+        inst.fmu.setReal(vr[:2], inputs(t))
+        inst.fmu.doStep(t, MACRO_STEP)
+        out.append(inst.fmu.getReal(vr[2:])[0])
+    out = np.array(out)
+    # the last sample before the ramp reaches the FMU is the one at 0.1 s (inputs of 0.099 s)
+    assert np.all(out[times + MACRO_STEP < ramp_start + SAMPLE_TIME - 1e-9] == 0.0), "no derivative kick"
+    # On the ramp d_k -> slope (filtered with a = tf/(tf + Ts)): u -> -(s + (1 - s) * slope).
+    assert out[-1] == pytest.approx(-(OVERLAP + (1.0 - OVERLAP) * slope), abs=1e-9)
+    t_inputs = [0.0] + [k * SAMPLE_TIME - MACRO_STEP for k in range(1, 161)]
+    r, y = np.array([inputs(t) for t in t_inputs]).T
+    expected = law(gains_of(inst, "bucket"), r, np.zeros_like(r), y)
+    per_sample = int(round(SAMPLE_TIME / MACRO_STEP))
+    np.testing.assert_allclose(out[per_sample - 1 :: per_sample], expected[1:], rtol=0, atol=TOL)
+    inst.free()
+
+
+def test_anti_windup_stops_integration_while_saturated():
+    inst = Instance()
+    base = mid_stroke("boom")
+    inst.start(boom_reference=base + 0.5, boom_length=base)
+    vr = inst.vr("boom.reference", "boom.length", "boom.command")
+    t = 0.0
+    for _ in range(1000):  # 1 s far from the target: saturated all along
+        inst.fmu.doStep(t, MACRO_STEP)
+        t += MACRO_STEP
+        assert inst.fmu.getReal(vr[2:])[0] == 1.0
+    inst.fmu.setReal(vr[:2], [base - 0.01, base])  # the error reverses
+    inst.fmu.doStep(t, SAMPLE_TIME)
+    u = inst.fmu.getReal(vr[2:])[0]
+    g = gains_of(inst, "boom")
+    no_windup = law(g, [base + 0.5] * 201 + [base - 0.01], [0.0] * 202, [base] * 202)[-1]
+    assert u == pytest.approx(no_windup, abs=TOL)
+    assert u < 0.0, "with the integral frozen the command follows the reversed error at once"
+    # Integrating the 1 s of saturation (I = 0.5 m s) would have kept it at +1:
+    ki = g["ai"] * sech(g["ci"] * 0.01)
+    assert (g["ap"] + g["bp"] * (1 - sech(g["cp"] * 0.01))) * -0.01 + ki * 0.5 > 0.5
+    inst.free()
+
+
+def test_closed_loop_step_response_with_an_ideal_valve():
+    """Boom on an ideal flow-controlled cylinder (speed = rated speed x opening, no opening inside
+    the spool overlap), master-style loop at 1 ms: the run equals the recomputed law in the same
+    loop, and the step response saturates, approaches monotonically and settles."""
+    c = MACHINE["cylinders"]["boom"]
+    cap_area = c["count"] * math.pi / 4 * c["bore"] ** 2
+    rated_speed = MACHINE["hydraulics"]["sections"]["boom"]["rated_flow_Lmin"] / 60000.0 / cap_area
+    base, step = mid_stroke("boom"), 0.1
+    per_sample = int(round(SAMPLE_TIME / MACRO_STEP))
+
+    def closed_loop(initial_command, controller_step):
+        """controller_step(n, y_n) -> the command after the step [t_n, t_n+1]."""
+        y, u, trace = base, initial_command, []
+        for n in range(4000):
+            applied = u
+            u = controller_step(n, y)
+            y += MACRO_STEP * rated_speed * math.copysign(max(0.0, abs(applied) - OVERLAP) / (1.0 - OVERLAP),
+                                                          applied)
+            trace.append((applied, y))
+        return np.array(trace)
+
+    inst = Instance()
+    inst.start(boom_reference=base + step, boom_length=base)
+    vr = inst.vr("boom.length", "boom.command")
+
+    def fmu_step(n, y):
+        inst.fmu.setReal(vr[:1], [y])
+        inst.fmu.doStep(n * MACRO_STEP, MACRO_STEP)
+        return inst.fmu.getReal(vr[1:])[0]
+
+    stepper = Law(gains_of(inst, "boom"))
+    held = [stepper.sample(base + step, 0.0, base)]
+
+    def recomputed_step(n, y):
+        if (n + 1) % per_sample == 0:
+            held[0] = stepper.sample(base + step, 0.0, y)
+        return held[0]
+
+    actual = closed_loop(inst.get("boom.command")[0], fmu_step)
+    expected = closed_loop(held[0], recomputed_step)
+    np.testing.assert_allclose(actual, expected, rtol=0, atol=1e-9)
+    u, y = actual[:, 0], actual[:, 1]
+    assert u[0] == 1.0, "a 0.1 m step saturates the valve"
+    first_arrival = int(np.argmax(y >= base + step - 0.001))
+    assert 0 < first_arrival * MACRO_STEP < 3.0
+    assert np.all(np.diff(y[:first_arrival]) >= 0.0), "monotonic approach"
+    assert abs(y[-1] - (base + step)) < 0.01
+    inst.free()
+
+
+@pytest.mark.parametrize("sample_time", [0.0, -0.005])
+def test_invalid_parameters_are_refused_at_initialization_with_the_name_and_range(sample_time):
+    cases = {"boom.ap": (-1.0, "[0, inf]"), "spool_overlap": (1.0, "[0, 1)"), "sample_time": (sample_time, "(0, inf]"),
+             "swing.tf": (-0.01, "[0, inf]"), "spool_overlap_ramp": (-1e-3, "[0, 1)")}
+    for name, (value, allowed) in cases.items():
+        inst = Instance()
+        inst.fmu.setupExperiment(startTime=0.0)
+        inst.fmu.enterInitializationMode()
+        inst.set_named({name: value})
+        assert fails(inst.fmu.exitInitializationMode) == 3
+        message = inst.errors()
+        assert name in message and allowed in message, message
+        inst.free()
+
+
+def test_tunable_gain_changes_between_steps_and_bad_values_are_refused():
+    inst = Instance()
+    base = mid_stroke("arm")
+    inst.start(arm_reference=base + 0.01, arm_length=base)
+    inst.fmu.doStep(0.0, SAMPLE_TIME)
+    before = inst.get("arm.command")[0]
+    inst.set(arm_ap=30.0)
+    inst.fmu.doStep(SAMPLE_TIME, SAMPLE_TIME)
+    assert inst.get("arm.command")[0] > before
+    assert fails(inst.fmu.setReal, inst.vr("arm.bp"), [-2.0]) == 3
+    assert "arm.bp" in inst.errors()
+    inst.free()
+    inst = Instance()
+    inst.start()
+    assert fails(inst.fmu.setReal, inst.vr("sample_time"), [0.01]) == 3
+    assert "fixed parameter" in inst.errors()
+    inst.free()
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_non_finite_input_is_refused(bad):
+    inst = Instance()
+    inst.start()
+    assert fails(inst.fmu.setReal, inst.vr("boom.length"), [bad]) == 3
+    assert "boom.length" in inst.errors()
+    assert math.isfinite(inst.get("boom.length")[0]), "the refused value is not stored"
+    inst.free()
+
+
+def test_runs_in_simulate_fmu_with_an_input_array_cs_and_me():
+    """As a user would run it alone: FMPy's simulate_fmu, an input signal, nothing of this project."""
+    from fmpy import simulate_fmu
+
+    t = np.array([0.0, 0.1, 0.1, 0.5])
+    names = [f"{c}.{s}" for c in CHANNELS for s in ("reference", "reference_rate")] + [measured(c) for c in CHANNELS]
+    start = {n: float(v.start) for n, v in ((x.name, x) for x in model_description("Controller").modelVariables)
+             if n in names}
+    rows = []
+    for time, offset in zip(t, [0.0, 0.0, 0.05, 0.05]):
+        rows.append(tuple([time] + [start[n] + (offset if n == "tele.reference" else 0.0) for n in names]))
+    signal = np.array(rows, dtype=[("time", float)] + [(n, float) for n in names])
+    results = {}
+    for kind in ("CoSimulation", "ModelExchange"):
+        r = simulate_fmu(str(fmu_path("Controller")), fmi_type=kind, start_time=0.0, stop_time=0.5,
+                         step_size=MACRO_STEP, output_interval=SAMPLE_TIME, input=signal,
+                         output=["tele.command", "boom.command"], record_events=False)
+        results[kind] = r
+        # FMPy's interpolation of constant inputs jitters by an ulp: the command stays ~0, no +-s toggling
+        assert np.all(np.abs(r["boom.command"]) < 1e-9)
+        u = r["tele.command"]
+        assert np.all(np.abs(u[r["time"] < 0.1 - 1e-9]) < 1e-9) and u[-1] > 0.5
+    cs, me = results["CoSimulation"], results["ModelExchange"]
+    # ME takes a sample with the inputs at its instant, CS with those held over the step before it
+    # (controller.c): with inputs constant but for the step at 0.1 s, CS runs one sample behind ME.
+    assert np.all(cs["time"] == me["time"])
+    np.testing.assert_allclose(cs["tele.command"][1:], me["tele.command"][:-1], rtol=0, atol=1e-12)  # 1 output = 1 sample
