@@ -213,19 +213,19 @@ int exc_bucket_linkage_at(const exc_geometry *g, double theta4, exc_bucket_linka
     rhs_z = -out->L.z + out->rocker_rate * out->rocker_rate * rocker.z + out->link_rate * out->link_rate * link.z;
     out->rocker_curvature = cross((exc_vec2){rhs_x, rhs_z}, link_n) / det;
     out->link_curvature = cross(rocker_n, (exc_vec2){rhs_x, rhs_z}) / det;
+    /* the cylinder's rate is the speed of J along H->J: dJ/dtheta4 = rocker_rate * perp(J - K) */
+    out->cylinder_length = len;
+    out->cylinder_rate = out->rocker_rate * dot(sub(out->J, g->H_in_inner_arm), rocker_n) / len;
     return EXC_OK;
 }
 
-/* The cylinder's rate is the speed of J along H->J: dJ/dtheta4 = rocker_rate * perp(J - K). */
 static int bucket_derivative(const exc_geometry *g, double theta4, double *dlen)
 {
     exc_bucket_linkage linkage;
-    exc_vec2 HJ;
     if (exc_bucket_linkage_at(g, theta4, &linkage, NULL) != EXC_OK) {
         return 0;
     }
-    HJ = sub(linkage.J, g->H_in_inner_arm);
-    *dlen = linkage.rocker_rate * dot(HJ, perp(sub(linkage.J, g->K_in_inner_arm))) / norm(HJ);
+    *dlen = linkage.cylinder_rate;
     return 1;
 }
 
@@ -437,6 +437,26 @@ int exc_actuator_derivatives(const exc_geometry *g, const double q[EXC_NQ], doub
         return fail(why, EXC_QTY_FOURBAR, q[EXC_Q_THETA4], g->joint_min[EXC_Q_THETA4], g->joint_max[EXC_Q_THETA4]);
     }
     return EXC_OK;
+}
+
+void exc_actuators_from_linkage(const exc_geometry *g, const double q[EXC_NQ], const exc_bucket_linkage *linkage,
+                                double act[EXC_NACT], double dact_dq[EXC_NACT])
+{
+    const exc_hinge_triangle *triangles[2] = {&g->boom, &g->arm};
+    int i;
+    for (i = 0; i < 2; i++) {
+        const exc_hinge_triangle *t = triangles[i];
+        double phi = q[EXC_Q_THETA2 + i] + t->offset, product = t->r_fixed * t->r_moving;
+        double len = sqrt(t->r_fixed * t->r_fixed + t->r_moving * t->r_moving - 2.0 * product * cos(phi));
+        act[EXC_BOOM + i] = len;
+        dact_dq[EXC_BOOM + i] = product * sin(phi) / len;
+    }
+    act[EXC_SWING] = q[EXC_Q_THETA1];
+    dact_dq[EXC_SWING] = 1.0;
+    act[EXC_TELE] = g->len_min[EXC_TELE] + (q[EXC_Q_A3] - g->a3_retracted);
+    dact_dq[EXC_TELE] = 1.0;
+    act[EXC_BUCKET] = linkage->cylinder_length;
+    dact_dq[EXC_BUCKET] = linkage->cylinder_rate;
 }
 
 static exc_vec2 place(exc_vec2 origin, double angle, exc_vec2 local)

@@ -155,8 +155,14 @@ typedef struct {
     exc_vec2 J, L;
     double rocker_angle, rocker_rate, rocker_curvature; /* rad, rad/rad, rad/rad^2 */
     double link_angle, link_rate, link_curvature;
+    double cylinder_length, cylinder_rate;              /* bucket cylinder H-J: m, m/rad */
 } exc_bucket_linkage;
 EXC_API int exc_bucket_linkage_at(const exc_geometry *g, double theta4, exc_bucket_linkage *out, exc_violation *why);
+
+/* Actuators and d act_i / d q_i at once, the bucket's from a linkage already solved at q's theta4
+ * (the step path of the Mechanics FMU, which needs both and the linkage too). */
+EXC_API void exc_actuators_from_linkage(const exc_geometry *g, const double q[EXC_NQ], const exc_bucket_linkage *linkage,
+                                        double act[EXC_NACT], double dact_dq[EXC_NACT]);
 
 /* The attachment's pins in the attachment plane (r, z) of the upper frame, for drawing and for the
  * force geometry. Returns EXC_OK or EXC_QTY_FOURBAR. */

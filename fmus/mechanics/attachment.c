@@ -15,12 +15,15 @@
 
 #include "machine_defaults.h"
 
+#define PLANAR EXC_Q_THETA2 /* the first coordinate the attachment plane's geometry depends on */
+
 /* A frame moving in the attachment plane, with what its velocity and acceleration need. */
 typedef struct {
     exc_vec2 p;             /* origin */
     double jp[2][EXC_NQ];   /* d p / d q */
     exc_vec2 ap;            /* (d/dt jp) qd: the acceleration of p when qdd = 0 */
     double angle;           /* absolute angle in the plane */
+    double cos_angle, sin_angle;
     double ja[EXC_NQ];      /* d angle / d q */
     double aa;              /* (d/dt ja) qd */
     double omega;           /* angular velocity */
@@ -31,6 +34,7 @@ static frame fixed_frame(exc_vec2 p)
     frame f;
     memset(&f, 0, sizeof f);
     f.p = p;
+    f.cos_angle = 1.0;
     return f;
 }
 
@@ -40,6 +44,8 @@ static frame turned(const frame *f, double relative, int joint, double rate, dou
 {
     frame out = *f;
     out.angle += relative;
+    out.cos_angle = cos(out.angle);
+    out.sin_angle = sin(out.angle);
     out.ja[joint] += rate;
     out.aa += curvature * qd[joint] * qd[joint];
     out.omega += rate * qd[joint];
@@ -50,13 +56,13 @@ static frame turned(const frame *f, double relative, int joint, double rate, dou
  * v = vO + w perp(r), a = aO + dw perp(r) - w^2 r. */
 static frame moved(const frame *f, exc_vec2 local)
 {
-    double c = cos(f->angle), s = sin(f->angle);
+    double c = f->cos_angle, s = f->sin_angle;
     exc_vec2 r = {c * local.x - s * local.z, s * local.x + c * local.z};
     frame out = *f;
     int j;
     out.p.x += r.x;
     out.p.z += r.z;
-    for (j = 0; j < EXC_NQ; j++) {
+    for (j = PLANAR; j < EXC_NQ; j++) {
         out.jp[0][j] -= r.z * f->ja[j];
         out.jp[1][j] += r.x * f->ja[j];
     }
@@ -69,7 +75,7 @@ static frame moved(const frame *f, exc_vec2 local)
  * the offset, d/dt adds qd[joint] u, and its acceleration the Coriolis term 2 qd[joint] w perp(u). */
 static frame slid(const frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
 {
-    exc_vec2 u = {cos(f->angle), sin(f->angle)};
+    exc_vec2 u = {f->cos_angle, f->sin_angle};
     frame out = moved(f, (exc_vec2){q[joint], 0.0});
     out.jp[0][joint] += u.x;
     out.jp[1][joint] += u.z;
@@ -91,21 +97,25 @@ typedef struct {
 static void add_body(accumulator *acc, const frame *c, double m, double I)
 {
     mech_terms *t = acc->terms;
-    double v[2] = {0.0, 0.0};
+    double v[2] = {0.0, 0.0}, cos2 = c->cos_angle * c->cos_angle, sin2 = 2.0 * c->sin_angle * c->cos_angle;
     int i, j;
-    for (j = 0; j < EXC_NQ; j++) {
+    if (m == 0.0 && I == 0.0) {
+        return;
+    }
+    /* planar bodies do not depend on theta1: its column is zero, and M is symmetric */
+    for (j = PLANAR; j < EXC_NQ; j++) {
         v[0] += c->jp[0][j] * acc->qd[j];
         v[1] += c->jp[1][j] * acc->qd[j];
     }
-    for (i = 0; i < EXC_NQ; i++) {
-        for (j = 0; j < EXC_NQ; j++) {
+    for (i = PLANAR; i < EXC_NQ; i++) {
+        for (j = i; j < EXC_NQ; j++) {
             t->mass_matrix[i][j] += m * (c->jp[0][i] * c->jp[0][j] + c->jp[1][i] * c->jp[1][j]) + I * c->ja[i] * c->ja[j];
         }
         t->coriolis[i] += m * (c->jp[0][i] * c->ap.x + c->jp[1][i] * c->ap.z) + I * c->ja[i] * c->aa;
         t->gravity[i] += m * acc->gravity * c->jp[1][i];
-        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] - I * sin(2.0 * c->angle) * c->ja[i];
+        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] - I * sin2 * c->ja[i];
     }
-    acc->swing_inertia += m * c->p.x * c->p.x + I * cos(c->angle) * cos(c->angle);
+    acc->swing_inertia += m * c->p.x * c->p.x + I * cos2;
     t->kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1]) + 0.5 * I * c->omega * c->omega;
     t->potential += m * acc->gravity * c->p.z;
 }
@@ -169,6 +179,12 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     add_point(&acc, &inner_arm, g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0);
     add_point(&acc, &link, (exc_vec2){0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0);
 
+    for (i = PLANAR; i < EXC_NQ; i++) {
+        int j;
+        for (j = PLANAR; j < i; j++) {
+            out->mass_matrix[i][j] = out->mass_matrix[j][i];
+        }
+    }
     out->mass_matrix[EXC_Q_THETA1][EXC_Q_THETA1] = acc.swing_inertia;
     for (i = EXC_Q_THETA2; i < EXC_NQ; i++) {
         out->coriolis[EXC_Q_THETA1] += acc.swing_inertia_gradient[i] * qd[i] * theta1_dot;
@@ -177,6 +193,10 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     out->kinetic += 0.5 * acc.swing_inertia * theta1_dot * theta1_dot;
     tip = moved(&bucket, (exc_vec2){g->a4, 0.0});
     memcpy(out->tip_jacobian, tip.jp, sizeof out->tip_jacobian);
+    out->tip[0] = tip.p.x;
+    out->tip[1] = tip.p.z;
+    out->tip_pitch = tip.angle;
+    exc_actuators_from_linkage(g, q, &linkage, out->actuator, out->actuator_derivative);
     return EXC_OK;
 }
 

@@ -33,6 +33,10 @@ typedef struct {
     double coriolis[EXC_NQ];         /* C(q, qd) qd: Coriolis and centrifugal */
     double gravity[EXC_NQ];          /* g(q) = dV/dq */
     double tip_jacobian[2][EXC_NQ];  /* d(tip r, tip z)/dq in the attachment plane */
+    double tip[2];                   /* tip (r, z) in the attachment plane */
+    double tip_pitch;
+    double actuator[EXC_NACT];       /* swing angle and cylinder lengths */
+    double actuator_derivative[EXC_NACT]; /* d actuator_i / d q_i */
     double kinetic, potential;       /* J */
 } mech_terms;
 

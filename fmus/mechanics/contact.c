@@ -1,0 +1,162 @@
+/* Forces at the cylinders and at the bucket tip (see contact.h). */
+#include "contact.h"
+
+#include <math.h>
+
+#define PI 3.14159265358979323846
+#define DEG (PI / 180.0)
+
+/* Stribeck friction (Armstrong-Helouvry; Simscape's translational friction): the force falls from
+ * the breakaway level to the Coulomb level over the Stribeck velocity, plus viscous friction; the
+ * tanh makes it pass smoothly through zero speed instead of jumping. */
+double seal_friction(const friction_params *f, double velocity, double pressure_sum_gauge, double count)
+{
+    double coulomb = f->coulomb_preload + f->coulomb_pressure_coeff * fmax(pressure_sum_gauge, 0.0);
+    double breakaway = f->breakaway_ratio * coulomb;
+    double ratio = velocity / f->stribeck_velocity;
+    double level = coulomb + (breakaway - coulomb) * exp(-ratio * ratio);
+    return -count * (level * tanh(velocity / f->smoothing_velocity) + f->viscous * velocity);
+}
+
+/* Kelvin-Voigt contact that may push but never pull: the damper acts only while the sum stays
+ * repulsive, so the stop can only take energy out of the motion. */
+double end_stop_force(const end_stop_params *s, double length, double velocity, double len_min, double len_max,
+                      double effective_mass)
+{
+    double damping = 2.0 * s->damping_ratio * sqrt(s->stiffness * effective_mass);
+    if (length < len_min) {
+        return fmax(0.0, s->stiffness * (len_min - length) - damping * velocity);
+    }
+    if (length > len_max) {
+        return -fmax(0.0, s->stiffness * (length - len_max) + damping * velocity);
+    }
+    return 0.0;
+}
+
+double ground_height(const soil_params *s, double x)
+{
+    int i, count = 1;
+    while (count < SOIL_PROFILE_POINTS && s->profile_x[count] > s->profile_x[count - 1]) {
+        count++;
+    }
+    if (count == 1 || x <= s->profile_x[0]) {
+        return s->profile_z[0];
+    }
+    for (i = 1; i < count; i++) {
+        if (x <= s->profile_x[i]) {
+            double w = (x - s->profile_x[i - 1]) / (s->profile_x[i] - s->profile_x[i - 1]);
+            return s->profile_z[i - 1] + w * (s->profile_z[i] - s->profile_z[i - 1]);
+        }
+    }
+    return s->profile_z[count - 1];
+}
+
+/* McKyes (1985), Soil Cutting and Tillage, ch. 4: F = w (gamma d^2 N_gamma + c d N_c + q d N_q
+ * + c_a d N_a) with, for rake alpha, soil friction phi, soil-metal friction delta and failure
+ * angle beta, the common denominator D = cos(alpha + delta) + sin(alpha + delta) cot(beta + phi):
+ *   N_gamma = (cot alpha + cot beta) / (2 D),  N_c = (1 + cot beta cot(beta + phi)) / D,
+ *   N_q = (cot alpha + cot beta) / D,          N_a = (1 - cot alpha cot(beta + phi)) / D. */
+double fee_force_per_width(const soil_params *s, double depth, double rake, double beta)
+{
+    double cot_a = 1.0 / tan(rake), cot_b = 1.0 / tan(beta), cot_bp = 1.0 / tan(beta + s->friction_angle);
+    double denominator = cos(rake + s->metal_friction) + sin(rake + s->metal_friction) * cot_bp;
+    double n_gamma, n_c, n_q, n_a;
+    if (!(denominator > 1e-6)) {
+        return INFINITY; /* no equilibrium of the wedge on this failure plane */
+    }
+    n_gamma = (cot_a + cot_b) / (2.0 * denominator);
+    n_c = (1.0 + cot_b * cot_bp) / denominator;
+    n_q = (cot_a + cot_b) / denominator;
+    n_a = (1.0 - cot_a * cot_bp) / denominator;
+    return s->density * s->gravity * depth * depth * n_gamma + s->cohesion * depth * n_c
+           + s->surcharge * depth * n_q + s->adhesion * depth * n_a;
+}
+
+/* The soil fails on the plane that needs the least force (passive earth pressure): scan beta,
+ * then refine the best bracket by successive parabolic interpolation (the force is smooth and
+ * convex near its minimum, so a few steps reach round-off). */
+static double least_force_plane(const soil_params *s, double depth, double rake, double *force)
+{
+    const double lo = 2.0 * DEG, hi = 88.0 * DEG;
+    const int scan = 16;
+    double step = (hi - lo) / scan, x[3], f[3], best = INFINITY;
+    int i, best_i = 1;
+    for (i = 1; i < scan; i++) {
+        double value = fee_force_per_width(s, depth, rake, lo + i * step);
+        if (value < best) {
+            best = value;
+            best_i = i;
+        }
+    }
+    for (i = 0; i < 3; i++) {
+        x[i] = lo + (best_i - 1 + i) * step;
+        f[i] = fee_force_per_width(s, depth, rake, x[i]);
+    }
+    for (i = 0; i < 4 && isfinite(f[0]) && isfinite(f[2]); i++) {
+        /* vertex of the parabola through the three points, kept inside the bracket */
+        double d1 = (x[1] - x[0]) * (f[1] - f[2]), d2 = (x[1] - x[2]) * (f[1] - f[0]);
+        double denominator = 2.0 * (d1 - d2), vertex, value;
+        if (fabs(denominator) < 1e-300) {
+            break;
+        }
+        vertex = x[1] - ((x[1] - x[0]) * d1 - (x[1] - x[2]) * d2) / denominator;
+        if (!(vertex > x[0] && vertex < x[2])) {
+            break;
+        }
+        value = fee_force_per_width(s, depth, rake, vertex);
+        if (vertex < x[1]) {
+            if (value < f[1]) {
+                x[2] = x[1], f[2] = f[1], x[1] = vertex, f[1] = value;
+            } else {
+                x[0] = vertex, f[0] = value;
+            }
+        } else {
+            if (value < f[1]) {
+                x[0] = x[1], f[0] = f[1], x[1] = vertex, f[1] = value;
+            } else {
+                x[2] = vertex, f[2] = value;
+            }
+        }
+    }
+    *force = f[1];
+    return x[1];
+}
+
+void soil_cutting(const soil_params *s, const double tip[3], const double tip_velocity[3], const double blade_up[3],
+                  soil_cut *out)
+{
+    double speed_h = hypot(tip_velocity[0], tip_velocity[1]);
+    double speed = sqrt(speed_h * speed_h + tip_velocity[2] * tip_velocity[2]);
+    double back_x, back_y, along, per_width, scale, smoothing;
+    int k;
+    out->depth = fmax(0.0, ground_height(s, tip[0]) - tip[2]);
+    out->magnitude = 0.0;
+    out->rake = out->failure = 0.0;
+    for (k = 0; k < 3; k++) {
+        out->force[k] = 0.0;
+    }
+    if (out->depth <= 0.0) {
+        return;
+    }
+    /* Rake: the blade's angle from the horizontal direction behind the cut (against the horizontal
+     * motion; without one, the blade's own horizontal direction), kept where McKyes' wedge applies. */
+    if (speed_h > 1e-9) {
+        back_x = -tip_velocity[0] / speed_h;
+        back_y = -tip_velocity[1] / speed_h;
+    } else {
+        double blade_h = hypot(blade_up[0], blade_up[1]);
+        back_x = blade_h > 1e-12 ? blade_up[0] / blade_h : 1.0;
+        back_y = blade_h > 1e-12 ? blade_up[1] / blade_h : 0.0;
+    }
+    along = blade_up[0] * back_x + blade_up[1] * back_y;
+    out->rake = fmin(fmax(atan2(blade_up[2], along), 10.0 * DEG), 90.0 * DEG);
+    out->failure = least_force_plane(s, out->depth, out->rake, &per_width);
+    out->magnitude = s->width * per_width;
+    /* against the velocity, fading in over the smoothing speed so the force is continuous at rest;
+     * a deep cut widens that speed so the soil never acts stiffer than max_damping */
+    smoothing = fmax(s->smoothing_velocity, out->magnitude / s->max_damping);
+    scale = -out->magnitude / sqrt(speed * speed + smoothing * smoothing);
+    for (k = 0; k < 3; k++) {
+        out->force[k] = scale * tip_velocity[k];
+    }
+}

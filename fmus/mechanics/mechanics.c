@@ -1,0 +1,579 @@
+/* Mechanics FMU: the excavator's attachment as a multibody system in the paper's joint coordinates,
+ * driven by the cylinder forces and the swing torque, with seal friction, end stops and the soil.
+ *
+ * States: q (theta1, theta2, theta3, a3, theta4), qd, the payload's mass, and four energy
+ * accounts (work of the hydraulic forces, friction loss, soil loss, work of the end stops), so
+ * that every run carries its own energy balance. Equations of motion: attachment.c (model:
+ * README.md); friction, end stops and soil: contact.c. Integration: Dormand-Prince 5(4) with step
+ * control. Its stability bound follows the fastest modes (end stops about 70 Hz, friction and soil
+ * damping at rest about 1e3 1/s) with one or two steps per millisecond; a linearly implicit
+ * Rosenbrock-W method (ROS34PW2) was tried and rejected about half its steps at the end stops'
+ * contact kink, where a Jacobian taken on one side of the kink misses the stiff spring
+ * (fmus/mechanics/README.md, "Integrator").
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "attachment.h"
+#include "contact.h"
+#include "fmu_model.h"
+#include "machine_defaults.h"
+#include "ode_dopri5.h"
+
+#define PI 3.14159265358979323846
+#define BAR 1e5
+#define DEG (PI / 180.0)
+
+enum {
+    X_Q = 0,       /* 5 joint coordinates */
+    X_QD = 5,      /* 5 joint rates */
+    X_PAYLOAD = 10,
+    X_INPUT_WORK,  /* J: work of the hydraulic cylinder forces and the swing torque */
+    X_FRICTION,    /* J: lost in the cylinders' seals */
+    X_SOIL,        /* J: lost in cutting the soil */
+    X_STOPS,       /* J: work of the end stops on the machine (never positive over an impact) */
+    N_STATES
+};
+
+typedef struct {
+    /* parameters */
+    mech_params body;
+    friction_params friction;
+    end_stop_params stop[EXC_NACT];
+    soil_params soil;
+    double payload_capacity, dump_angle, dump_time;
+    double initial[EXC_NACT]; /* swing angle, cylinder lengths */
+    double initial_payload;
+    double tank_pressure;
+    double tolerance, max_step;
+    /* inputs */
+    double force[EXC_NACT]; /* hydraulic force of each cylinder function ([EXC_SWING] unused) */
+    double swing_torque;
+    double pressure_cap[EXC_NACT], pressure_rod[EXC_NACT];
+    /* states and their derivatives */
+    double x[N_STATES], dx[N_STATES];
+    /* outputs */
+    double actuator[EXC_NACT], actuator_rate[EXC_NACT];
+    double tip[4];
+    double soil_force[3], soil_depth;
+    double kinetic, potential;
+    double accepted_steps, rejected_steps, evaluations; /* the integrator's, since initialization */
+    dopri5_work work;
+} mechanics;
+
+/* ---- the equations ----------------------------------------------------------------------------- */
+
+/* Solve M a = b for the symmetric positive definite 5 x 5 mass matrix (Cholesky). */
+static int solve_spd(double m[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double out[EXC_NQ])
+{
+    double l[EXC_NQ][EXC_NQ] = {{0}}, y[EXC_NQ];
+    int i, j, k;
+    for (j = 0; j < EXC_NQ; j++) {
+        double d = m[j][j];
+        for (k = 0; k < j; k++) {
+            d -= l[j][k] * l[j][k];
+        }
+        if (!(d > 0.0)) {
+            return 1;
+        }
+        l[j][j] = sqrt(d);
+        for (i = j + 1; i < EXC_NQ; i++) {
+            double s = m[i][j];
+            for (k = 0; k < j; k++) {
+                s -= l[i][k] * l[j][k];
+            }
+            l[i][j] = s / l[j][j];
+        }
+    }
+    for (i = 0; i < EXC_NQ; i++) {
+        double s = b[i];
+        for (k = 0; k < i; k++) {
+            s -= l[i][k] * y[k];
+        }
+        y[i] = s / l[i][i];
+    }
+    for (i = EXC_NQ - 1; i >= 0; i--) {
+        double s = y[i];
+        for (k = i + 1; k < EXC_NQ; k++) {
+            s -= l[k][i] * out[k];
+        }
+        out[i] = s / l[i][i];
+    }
+    return 0;
+}
+
+/* Everything at one instant: the state rates, and (when m is the model itself) its outputs. */
+typedef struct {
+    double rate[N_STATES];
+    double actuator[EXC_NACT], actuator_rate[EXC_NACT];
+    double tip[4];
+    soil_cut soil;
+    double kinetic, potential;
+} instant;
+
+static const int cylinder_joint[EXC_NACT] = {EXC_Q_THETA1, EXC_Q_THETA2, EXC_Q_THETA3, EXC_Q_A3, EXC_Q_THETA4};
+static const double cylinder_count[EXC_NACT] = {1.0, EXC_MACHINE_CYLINDERS_BOOM_COUNT, EXC_MACHINE_CYLINDERS_ARM_COUNT,
+                                                EXC_MACHINE_CYLINDERS_TELE_COUNT, EXC_MACHINE_CYLINDERS_BUCKET_COUNT};
+
+static int equations(const mechanics *m, const double *x, instant *out)
+{
+    const exc_geometry *g = &m->body.geometry;
+    const double *q = x + X_Q, *qd = x + X_QD;
+    double lo[EXC_NACT], hi[EXC_NACT], tau[EXC_NQ], tip_velocity[3], blade_up[3], force_rz[2];
+    double payload = fmax(x[X_PAYLOAD], 0.0), c1 = cos(q[EXC_Q_THETA1]), s1 = sin(q[EXC_Q_THETA1]);
+    double input_power, friction_power = 0.0, stop_power = 0.0, soil_power, fill, radial_rate = 0.0, height_rate = 0.0;
+    mech_terms terms;
+    int c, j;
+
+    if (mech_equations(&m->body, payload, q, qd, &terms) != EXC_OK) {
+        return 1; /* the bucket linkage cannot be assembled at this theta4 */
+    }
+    exc_actuator_limits(g, lo, hi);
+    tau[EXC_Q_THETA1] = m->swing_torque;
+    out->actuator[EXC_SWING] = q[EXC_Q_THETA1];
+    out->actuator_rate[EXC_SWING] = qd[EXC_Q_THETA1];
+    input_power = m->swing_torque * qd[EXC_Q_THETA1];
+    /* cylinder forces do virtual work on their joint: tau_j = (d length / d q_j) F */
+    for (c = EXC_BOOM; c < EXC_NACT; c++) {
+        double dlength = terms.actuator_derivative[c];
+        double v = dlength * qd[cylinder_joint[c]];
+        double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure;
+        double friction = seal_friction(&m->friction, v, pressures, cylinder_count[c]);
+        double driven_mass, stop;
+        j = cylinder_joint[c];
+        driven_mass = terms.mass_matrix[j][j] / (dlength * dlength);
+        stop = end_stop_force(&m->stop[c], terms.actuator[c], v, lo[c], hi[c], driven_mass);
+        out->actuator[c] = terms.actuator[c];
+        out->actuator_rate[c] = v;
+        tau[j] = dlength * (m->force[c] + friction + stop);
+        input_power += m->force[c] * v;
+        friction_power += friction * v;
+        stop_power += stop * v;
+    }
+
+    /* the soil acts on the tooth tip; the blade runs from the tip up to the bucket pin G. The tip
+     * moves in the plane with (dr, dz) = J qd and, with the swing, at r theta1_dot across it. */
+    for (j = EXC_Q_THETA2; j < EXC_NQ; j++) {
+        radial_rate += terms.tip_jacobian[0][j] * qd[j];
+        height_rate += terms.tip_jacobian[1][j] * qd[j];
+    }
+    out->tip[0] = c1 * terms.tip[0];
+    out->tip[1] = s1 * terms.tip[0];
+    out->tip[2] = terms.tip[1];
+    out->tip[3] = terms.tip_pitch;
+    tip_velocity[0] = c1 * radial_rate - s1 * terms.tip[0] * qd[EXC_Q_THETA1];
+    tip_velocity[1] = s1 * radial_rate + c1 * terms.tip[0] * qd[EXC_Q_THETA1];
+    tip_velocity[2] = height_rate;
+    blade_up[0] = -cos(terms.tip_pitch) * c1;
+    blade_up[1] = -cos(terms.tip_pitch) * s1;
+    blade_up[2] = -sin(terms.tip_pitch);
+    soil_cutting(&m->soil, out->tip, tip_velocity, blade_up, &out->soil);
+    soil_power = out->soil.force[0] * tip_velocity[0] + out->soil.force[1] * tip_velocity[1]
+                 + out->soil.force[2] * tip_velocity[2];
+    /* generalised soil forces: the radial and vertical parts through the planar Jacobian, the part
+     * across the plane as a torque about the swing axis */
+    force_rz[0] = c1 * out->soil.force[0] + s1 * out->soil.force[1];
+    force_rz[1] = out->soil.force[2];
+    tau[EXC_Q_THETA1] += terms.tip[0] * (c1 * out->soil.force[1] - s1 * out->soil.force[0]);
+    for (j = 0; j < EXC_NQ; j++) {
+        if (j != EXC_Q_THETA1) {
+            tau[j] += terms.tip_jacobian[0][j] * force_rz[0] + terms.tip_jacobian[1][j] * force_rz[1];
+        }
+        tau[j] -= terms.coriolis[j] + terms.gravity[j];
+        out->rate[X_Q + j] = qd[j];
+    }
+    if (solve_spd(terms.mass_matrix, tau, out->rate + X_QD)) {
+        return 1;
+    }
+    /* payload: the swept soil volume fills the bucket up to its capacity; opened past the dump
+     * angle, the bucket empties with a time constant */
+    fill = fmin(fmax((m->payload_capacity - payload) / (0.01 * m->payload_capacity), 0.0), 1.0);
+    out->rate[X_PAYLOAD] = m->soil.density * m->soil.width * out->soil.depth
+                           * sqrt(tip_velocity[0] * tip_velocity[0] + tip_velocity[1] * tip_velocity[1]
+                                  + tip_velocity[2] * tip_velocity[2]) * fill;
+    if (q[EXC_Q_THETA4] > m->dump_angle) {
+        out->rate[X_PAYLOAD] -= payload / m->dump_time;
+    }
+    out->rate[X_INPUT_WORK] = input_power;
+    out->rate[X_FRICTION] = -friction_power;
+    out->rate[X_SOIL] = -soil_power;
+    out->rate[X_STOPS] = stop_power;
+    out->kinetic = terms.kinetic;
+    out->potential = terms.potential;
+    return 0;
+}
+
+static int rates(void *context, double t, const double *x, double *dxdt)
+{
+    instant now;
+    int i;
+    (void)t;
+    if (equations((const mechanics *)context, x, &now)) {
+        return 1;
+    }
+    for (i = 0; i < N_STATES; i++) {
+        dxdt[i] = now.rate[i];
+    }
+    return 0;
+}
+
+/* ---- the FMU callbacks ------------------------------------------------------------------------- */
+
+static void evaluate(void *data, double time)
+{
+    mechanics *m = data;
+    instant now;
+    int i;
+    (void)time;
+    if (equations(m, m->x, &now)) {
+        for (i = 0; i < N_STATES; i++) {
+            m->dx[i] = NAN; /* an importer's solver must step back */
+        }
+        return;
+    }
+    for (i = 0; i < N_STATES; i++) {
+        m->dx[i] = now.rate[i];
+    }
+    for (i = 0; i < EXC_NACT; i++) {
+        m->actuator[i] = now.actuator[i];
+        m->actuator_rate[i] = now.actuator_rate[i];
+    }
+    for (i = 0; i < 4; i++) {
+        m->tip[i] = now.tip[i];
+    }
+    for (i = 0; i < 3; i++) {
+        m->soil_force[i] = now.soil.force[i];
+    }
+    m->soil_depth = now.soil.depth;
+    m->kinetic = now.kinetic;
+    m->potential = now.potential;
+}
+
+/* What the geometry has besides its parameters: the joint limits and the four-bar's assembly
+ * branch, which are the machine's and not the model's to vary. */
+static void reset(void *data)
+{
+    mechanics *m = data;
+    exc_geometry machine;
+    int j;
+    exc_geometry_default(&machine, NULL);
+    for (j = 0; j < EXC_NQ; j++) {
+        m->body.geometry.joint_min[j] = machine.joint_min[j];
+        m->body.geometry.joint_max[j] = machine.joint_max[j];
+    }
+    m->body.geometry.fourbar_side_J = machine.fourbar_side_J;
+    m->body.geometry.fourbar_side_L = machine.fourbar_side_L;
+}
+
+static int validate(const void *data, char *why, size_t why_size)
+{
+    const mechanics *m = data;
+    mech_params body = m->body;
+    exc_violation violation;
+    double q[EXC_NQ];
+    if (exc_geometry_derive(&body.geometry, &violation) != EXC_OK) {
+        snprintf(why, why_size, "the geometry parameters do not make a working machine: %s = %g is outside [%g, %g]",
+                 exc_quantity_name(violation.quantity), violation.value, violation.lo, violation.hi);
+        return 1;
+    }
+    if (exc_check_actuators(&body.geometry, m->initial, &violation) != EXC_OK ||
+        exc_actuators_to_joints(&body.geometry, m->initial, q, &violation) != EXC_OK) {
+        snprintf(why, why_size, "initial pose: %s = %g %s is outside [%g, %g] %s", exc_quantity_name(violation.quantity),
+                 violation.value, exc_quantity_unit(violation.quantity), violation.lo, violation.hi,
+                 exc_quantity_unit(violation.quantity));
+        return 1;
+    }
+    return 0;
+}
+
+static double initialize(void *data, double start_time)
+{
+    mechanics *m = data;
+    int i;
+    (void)start_time;
+    exc_geometry_derive(&m->body.geometry, NULL); /* validate() has accepted it */
+    m->soil.gravity = m->body.gravity;
+    exc_actuators_to_joints(&m->body.geometry, m->initial, m->x + X_Q, NULL);
+    for (i = X_QD; i < N_STATES; i++) {
+        m->x[i] = 0.0;
+    }
+    m->x[X_PAYLOAD] = m->initial_payload;
+    memset(&m->work, 0, sizeof m->work);
+    evaluate(m, start_time);
+    return FMU_NO_TIME_EVENT;
+}
+
+static int advance(void *data, double t_from, double t_to, double tolerance, char *why, size_t why_size)
+{
+    /* typical sizes per state: angles and lengths, their rates, kg, J */
+    static const double scale[N_STATES] = {1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1,
+                                           1000.0, 1e5, 1e5, 1e5, 1e5};
+    mechanics *m = data;
+    double absolute[N_STATES], relative = fmin(tolerance, m->tolerance);
+    dopri5_settings settings;
+    int i;
+    for (i = 0; i < N_STATES; i++) {
+        absolute[i] = scale[i] * relative;
+    }
+    settings.relative_tolerance = relative;
+    settings.absolute_tolerance = absolute;
+    settings.max_step = m->max_step;
+    settings.max_steps = 200000;
+    if (dopri5_integrate(rates, m, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
+        return 1;
+    }
+    m->accepted_steps = (double)m->work.accepted;
+    m->rejected_steps = (double)m->work.rejected;
+    m->evaluations = (double)m->work.evaluations;
+    evaluate(m, t_to);
+    return 0;
+}
+
+/* ---- the variables ----------------------------------------------------------------------------- */
+
+/* The geometry parameters come first, in the order of the shared list (kinematics.h). */
+#define COUNT_SCALAR(member, key, value, description) 0,
+#define COUNT_POINT(member, key, macro, description) 0, 0,
+enum { N_GEOMETRY = sizeof((char[]){EXC_GEOMETRY_SHAPE(COUNT_SCALAR, COUNT_POINT)}) };
+
+enum {
+    /* states: joint coordinates and payload are outputs too */
+    VR_THETA1 = N_GEOMETRY, VR_THETA2, VR_THETA3, VR_A3, VR_THETA4,
+    VR_RATE_THETA1, VR_RATE_THETA2, VR_RATE_THETA3, VR_RATE_A3, VR_RATE_THETA4,
+    VR_PAYLOAD, VR_INPUT_WORK, VR_FRICTION_LOSS, VR_SOIL_LOSS, VR_STOP_WORK,
+    VR_DER_FIRST, /* their derivatives, in the same order */
+    VR_DER_LAST = VR_DER_FIRST + N_STATES - 1,
+    /* inputs */
+    VR_FORCE_BOOM, VR_FORCE_ARM, VR_FORCE_TELE, VR_FORCE_BUCKET, VR_SWING_TORQUE,
+    VR_PA_BOOM, VR_PA_ARM, VR_PA_TELE, VR_PA_BUCKET,
+    VR_PB_BOOM, VR_PB_ARM, VR_PB_TELE, VR_PB_BUCKET,
+    /* outputs */
+    VR_SWING_ANGLE, VR_LENGTH_BOOM, VR_LENGTH_ARM, VR_LENGTH_TELE, VR_LENGTH_BUCKET,
+    VR_SWING_SPEED, VR_VELOCITY_BOOM, VR_VELOCITY_ARM, VR_VELOCITY_TELE, VR_VELOCITY_BUCKET,
+    VR_TIP_X, VR_TIP_Y, VR_TIP_Z, VR_TIP_PITCH,
+    VR_SOIL_FORCE_X, VR_SOIL_FORCE_Y, VR_SOIL_FORCE_Z, VR_SOIL_DEPTH,
+    VR_KINETIC, VR_POTENTIAL,
+    /* parameters */
+    VR_GRAVITY, VR_UPPER_INERTIA,
+    VR_BOOM_MASS, VR_BOOM_COM_X, VR_BOOM_COM_Z, VR_BOOM_INERTIA,
+    VR_OUTER_MASS, VR_OUTER_COM_X, VR_OUTER_COM_Z, VR_OUTER_INERTIA,
+    VR_INNER_MASS, VR_INNER_COM_X, VR_INNER_COM_Z, VR_INNER_INERTIA,
+    VR_BUCKET_MASS, VR_BUCKET_COM_X, VR_BUCKET_COM_Z, VR_BUCKET_INERTIA,
+    VR_ROCKER_MASS, VR_LINK_MASS,
+    VR_CYL_MASS_BOOM, VR_CYL_MASS_ARM, VR_CYL_MASS_TELE, VR_CYL_MASS_BUCKET,
+    VR_PAYLOAD_COM_X, VR_PAYLOAD_COM_Z, VR_PAYLOAD_CAPACITY, VR_DUMP_ANGLE, VR_DUMP_TIME,
+    VR_FRICTION_PRELOAD, VR_FRICTION_PRESSURE, VR_FRICTION_BREAKAWAY, VR_FRICTION_STRIBECK, VR_FRICTION_VISCOUS,
+    VR_FRICTION_SMOOTHING,
+    VR_STOP_K_BOOM, VR_STOP_K_ARM, VR_STOP_K_TELE, VR_STOP_K_BUCKET,
+    VR_STOP_C_BOOM, VR_STOP_C_ARM, VR_STOP_C_TELE, VR_STOP_C_BUCKET,
+    VR_SOIL_DENSITY, VR_SOIL_COHESION, VR_SOIL_FRICTION, VR_SOIL_METAL_FRICTION, VR_SOIL_ADHESION,
+    VR_SOIL_SURCHARGE, VR_SOIL_WIDTH, VR_SOIL_SMOOTHING, VR_SOIL_MAX_DAMPING,
+    VR_PROFILE_X0, VR_PROFILE_Z0 = VR_PROFILE_X0 + SOIL_PROFILE_POINTS,
+    VR_INITIAL_SWING = VR_PROFILE_Z0 + SOIL_PROFILE_POINTS, VR_INITIAL_BOOM, VR_INITIAL_ARM, VR_INITIAL_TELE,
+    VR_INITIAL_BUCKET,
+    VR_INITIAL_PAYLOAD, VR_TANK_PRESSURE, VR_TOLERANCE, VR_MAX_STEP,
+    VR_ACCEPTED_STEPS, VR_REJECTED_STEPS, VR_EVALUATIONS,
+    VR_COUNT
+};
+
+#define REAL(name, unit, causality, variability, initial, start, range, member, description)                    \
+    {name, description, unit, FMU_REAL, causality, variability, initial, start, range, 0.0,                      \
+     offsetof(mechanics, member), NULL, NULL, NULL}
+#define PARAMETER(name, unit, start, range, member, description) \
+    REAL(name, unit, FMU_PARAMETER, FMU_FIXED, FMU_EXACT, start, range, member, description)
+#define INPUT(name, unit, start, member, description) \
+    REAL(name, unit, FMU_INPUT, FMU_CONTINUOUS, FMU_INITIAL_NONE, start, NULL, member, description)
+#define GEOMETRY(member, key, value, description) PARAMETER("geometry." key, "m", value, NULL, body.geometry.member, description),
+#define GEOMETRY_POINT(member, key, macro, description)                                                        \
+    PARAMETER("geometry." key "[0]", "m", macro##_0, NULL, body.geometry.member.x, description ", x"),         \
+    PARAMETER("geometry." key "[1]", "m", macro##_1, NULL, body.geometry.member.z, description ", z"),
+
+/* What the initial state follows from, and what every output follows from while running. */
+#define INITIAL_POSE VR_INITIAL_SWING, VR_INITIAL_BOOM, VR_INITIAL_ARM, VR_INITIAL_TELE, VR_INITIAL_BUCKET
+#define POSE_STATES VR_THETA1, VR_THETA2, VR_THETA3, VR_A3, VR_THETA4
+#define MOTION_STATES POSE_STATES, VR_RATE_THETA1, VR_RATE_THETA2, VR_RATE_THETA3, VR_RATE_A3, VR_RATE_THETA4
+#define INPUTS VR_FORCE_BOOM, VR_FORCE_ARM, VR_FORCE_TELE, VR_FORCE_BUCKET, VR_SWING_TORQUE, VR_PA_BOOM, VR_PA_ARM, \
+               VR_PA_TELE, VR_PA_BUCKET, VR_PB_BOOM, VR_PB_ARM, VR_PB_TELE, VR_PB_BUCKET
+
+#define STATE(name, unit, causality, index, nominal, description)                                               \
+    {name, description, unit, FMU_REAL, causality, FMU_CONTINUOUS, FMU_CALCULATED, 0.0, NULL, nominal,         \
+     offsetof(mechanics, x) + (index) * sizeof(double), NULL,                                                   \
+     (causality) == FMU_OUTPUT ? FMU_DEPENDS_ON(VR_THETA1 + (index)) : NULL, FMU_DEPENDS_ON(INITIAL_POSE)}
+#define DERIVATIVE(name, unit, index, description)                                                              \
+    {name, description, unit, FMU_REAL, FMU_LOCAL, FMU_CONTINUOUS, FMU_CALCULATED, 0.0, NULL, 0.0,            \
+     offsetof(mechanics, dx) + (index) * sizeof(double), FMU_DERIVATIVE_OF(VR_THETA1 + (index)),              \
+     FMU_DEPENDS_ON(MOTION_STATES, VR_PAYLOAD, INPUTS), FMU_DEPENDS_ON(INITIAL_POSE, INPUTS)}
+#define OUTPUT(name, unit, member, description)                                                                 \
+    {name, description, unit, FMU_REAL, FMU_OUTPUT, FMU_CONTINUOUS, FMU_CALCULATED, 0.0, NULL, 0.0,           \
+     offsetof(mechanics, member), NULL, FMU_DEPENDS_ON(MOTION_STATES, VR_PAYLOAD), FMU_DEPENDS_ON(INITIAL_POSE)}
+
+#define COUNTER(name, member, description) \
+    REAL(name, "1", FMU_LOCAL, FMU_CONTINUOUS, FMU_CALCULATED, 0.0, NULL, member, description)
+
+#define CAP_AREA(c) (PI / 4.0 * EXC_MACHINE_CYLINDERS_##c##_BORE * EXC_MACHINE_CYLINDERS_##c##_BORE)
+/* an end stop yields the design penetration to the largest force: relief pressure on all cap sides */
+#define STOP_STIFFNESS(c) \
+    (EXC_MACHINE_CYLINDERS_##c##_COUNT * EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR * CAP_AREA(c) \
+     / EXC_MACHINE_MECHANICS_END_STOP_PENETRATION)
+
+#define MASS FMU_AT_LEAST(0.0)
+#define POSITIVE FMU_ABOVE(0.0)
+
+static const fmu_variable variables[VR_COUNT] = {
+    EXC_GEOMETRY_SHAPE(GEOMETRY, GEOMETRY_POINT)
+    [VR_THETA1] = STATE("joint.theta1", "rad", FMU_OUTPUT, 0, 1.0, "swing angle theta1 (state)"),
+    [VR_THETA2] = STATE("joint.theta2", "rad", FMU_OUTPUT, 1, 1.0, "boom angle theta2 (state)"),
+    [VR_THETA3] = STATE("joint.theta3", "rad", FMU_OUTPUT, 2, 1.0, "arm angle theta3 (state)"),
+    [VR_A3] = STATE("joint.a3", "m", FMU_OUTPUT, 3, 1.0, "equivalent arm length a3 (state)"),
+    [VR_THETA4] = STATE("joint.theta4", "rad", FMU_OUTPUT, 4, 1.0, "bucket angle theta4 (state)"),
+    [VR_RATE_THETA1] = STATE("joint_rate.theta1", "rad/s", FMU_LOCAL, 5, 1.0, "swing speed (state)"),
+    [VR_RATE_THETA2] = STATE("joint_rate.theta2", "rad/s", FMU_LOCAL, 6, 1.0, "boom angular speed (state)"),
+    [VR_RATE_THETA3] = STATE("joint_rate.theta3", "rad/s", FMU_LOCAL, 7, 1.0, "arm angular speed (state)"),
+    [VR_RATE_A3] = STATE("joint_rate.a3", "m/s", FMU_LOCAL, 8, 1.0, "telescopic speed (state)"),
+    [VR_RATE_THETA4] = STATE("joint_rate.theta4", "rad/s", FMU_LOCAL, 9, 1.0, "bucket angular speed (state)"),
+    [VR_PAYLOAD] = STATE("payload.mass", "kg", FMU_OUTPUT, 10, 1000.0, "soil in the bucket (state)"),
+    [VR_INPUT_WORK] = STATE("energy.input_work", "J", FMU_OUTPUT, 11, 1e5, "work done by the cylinder forces and the swing torque"),
+    [VR_FRICTION_LOSS] = STATE("energy.friction_loss", "J", FMU_OUTPUT, 12, 1e4, "energy lost in the cylinder seals"),
+    [VR_SOIL_LOSS] = STATE("energy.soil_loss", "J", FMU_OUTPUT, 13, 1e4, "energy spent cutting the soil"),
+    [VR_STOP_WORK] = STATE("energy.end_stop_work", "J", FMU_OUTPUT, 14, 1e4, "work of the end stops on the machine (<= 0 over an impact)"),
+    [VR_DER_FIRST + 0] = DERIVATIVE("der(joint.theta1)", "rad/s", 0, "swing speed"),
+    [VR_DER_FIRST + 1] = DERIVATIVE("der(joint.theta2)", "rad/s", 1, "boom angular speed"),
+    [VR_DER_FIRST + 2] = DERIVATIVE("der(joint.theta3)", "rad/s", 2, "arm angular speed"),
+    [VR_DER_FIRST + 3] = DERIVATIVE("der(joint.a3)", "m/s", 3, "telescopic speed"),
+    [VR_DER_FIRST + 4] = DERIVATIVE("der(joint.theta4)", "rad/s", 4, "bucket angular speed"),
+    [VR_DER_FIRST + 5] = DERIVATIVE("der(joint_rate.theta1)", "rad/s2", 5, "swing acceleration"),
+    [VR_DER_FIRST + 6] = DERIVATIVE("der(joint_rate.theta2)", "rad/s2", 6, "boom angular acceleration"),
+    [VR_DER_FIRST + 7] = DERIVATIVE("der(joint_rate.theta3)", "rad/s2", 7, "arm angular acceleration"),
+    [VR_DER_FIRST + 8] = DERIVATIVE("der(joint_rate.a3)", "m/s2", 8, "telescopic acceleration"),
+    [VR_DER_FIRST + 9] = DERIVATIVE("der(joint_rate.theta4)", "rad/s2", 9, "bucket angular acceleration"),
+    [VR_DER_FIRST + 10] = DERIVATIVE("der(payload.mass)", "kg/s", 10, "filling (+) or dumping (-) rate"),
+    [VR_DER_FIRST + 11] = DERIVATIVE("der(energy.input_work)", "W", 11, "power of the cylinder forces and swing torque"),
+    [VR_DER_FIRST + 12] = DERIVATIVE("der(energy.friction_loss)", "W", 12, "seal friction power loss"),
+    [VR_DER_FIRST + 13] = DERIVATIVE("der(energy.soil_loss)", "W", 13, "soil cutting power"),
+    [VR_DER_FIRST + 14] = DERIVATIVE("der(energy.end_stop_work)", "W", 14, "power of the end stops"),
+
+    [VR_FORCE_BOOM] = INPUT("boom.force", "N", 0.0, force[EXC_BOOM], "hydraulic force of the boom cylinders, + extends"),
+    [VR_FORCE_ARM] = INPUT("arm.force", "N", 0.0, force[EXC_ARM], "hydraulic force of the arm cylinder, + extends"),
+    [VR_FORCE_TELE] = INPUT("tele.force", "N", 0.0, force[EXC_TELE], "hydraulic force of the telescopic cylinder, + extends"),
+    [VR_FORCE_BUCKET] = INPUT("bucket.force", "N", 0.0, force[EXC_BUCKET], "hydraulic force of the bucket cylinder, + extends"),
+    [VR_SWING_TORQUE] = INPUT("swing.torque", "N.m", 0.0, swing_torque, "torque on the upper frame after the gear"),
+    [VR_PA_BOOM] = INPUT("boom.pA", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_cap[EXC_BOOM], "boom cap-side pressure (seal friction)"),
+    [VR_PA_ARM] = INPUT("arm.pA", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_cap[EXC_ARM], "arm cap-side pressure (seal friction)"),
+    [VR_PA_TELE] = INPUT("tele.pA", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_cap[EXC_TELE], "telescopic cap-side pressure (seal friction)"),
+    [VR_PA_BUCKET] = INPUT("bucket.pA", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_cap[EXC_BUCKET], "bucket cap-side pressure (seal friction)"),
+    [VR_PB_BOOM] = INPUT("boom.pB", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_rod[EXC_BOOM], "boom rod-side pressure (seal friction)"),
+    [VR_PB_ARM] = INPUT("arm.pB", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_rod[EXC_ARM], "arm rod-side pressure (seal friction)"),
+    [VR_PB_TELE] = INPUT("tele.pB", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_rod[EXC_TELE], "telescopic rod-side pressure (seal friction)"),
+    [VR_PB_BUCKET] = INPUT("bucket.pB", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, pressure_rod[EXC_BUCKET], "bucket rod-side pressure (seal friction)"),
+
+    [VR_SWING_ANGLE] = OUTPUT("swing.angle", "rad", actuator[EXC_SWING], "upper-frame angle"),
+    [VR_LENGTH_BOOM] = OUTPUT("boom.length", "m", actuator[EXC_BOOM], "boom cylinder length, pin to pin"),
+    [VR_LENGTH_ARM] = OUTPUT("arm.length", "m", actuator[EXC_ARM], "arm cylinder length, pin to pin"),
+    [VR_LENGTH_TELE] = OUTPUT("tele.length", "m", actuator[EXC_TELE], "telescopic cylinder length"),
+    [VR_LENGTH_BUCKET] = OUTPUT("bucket.length", "m", actuator[EXC_BUCKET], "bucket cylinder length, pin to pin"),
+    [VR_SWING_SPEED] = OUTPUT("swing.speed", "rad/s", actuator_rate[EXC_SWING], "upper-frame angular speed"),
+    [VR_VELOCITY_BOOM] = OUTPUT("boom.velocity", "m/s", actuator_rate[EXC_BOOM], "boom cylinder rate, + extends"),
+    [VR_VELOCITY_ARM] = OUTPUT("arm.velocity", "m/s", actuator_rate[EXC_ARM], "arm cylinder rate, + extends"),
+    [VR_VELOCITY_TELE] = OUTPUT("tele.velocity", "m/s", actuator_rate[EXC_TELE], "telescopic cylinder rate, + extends"),
+    [VR_VELOCITY_BUCKET] = OUTPUT("bucket.velocity", "m/s", actuator_rate[EXC_BUCKET], "bucket cylinder rate, + extends"),
+    [VR_TIP_X] = OUTPUT("tip.x", "m", tip[0], "bucket tooth tip, world x"),
+    [VR_TIP_Y] = OUTPUT("tip.y", "m", tip[1], "bucket tooth tip, world y"),
+    [VR_TIP_Z] = OUTPUT("tip.z", "m", tip[2], "bucket tooth tip, world z (0: ground under the tracks)"),
+    [VR_TIP_PITCH] = OUTPUT("tip.pitch", "rad", tip[3], "bucket pitch theta2 + theta3 + theta4"),
+    [VR_SOIL_FORCE_X] = OUTPUT("soil.force_x", "N", soil_force[0], "soil force on the tip, world x"),
+    [VR_SOIL_FORCE_Y] = OUTPUT("soil.force_y", "N", soil_force[1], "soil force on the tip, world y"),
+    [VR_SOIL_FORCE_Z] = OUTPUT("soil.force_z", "N", soil_force[2], "soil force on the tip, world z"),
+    [VR_SOIL_DEPTH] = OUTPUT("soil.depth", "m", soil_depth, "tip depth below the ground surface (0 above)"),
+    [VR_KINETIC] = OUTPUT("energy.kinetic", "J", kinetic, "kinetic energy of the attachment and upper frame"),
+    [VR_POTENTIAL] = OUTPUT("energy.potential", "J", potential, "potential energy, zero at ground level"),
+
+    [VR_GRAVITY] = PARAMETER("environment.gravity", "m/s2", EXC_MACHINE_ENVIRONMENT_GRAVITY, MASS, body.gravity, "gravitational acceleration"),
+    [VR_UPPER_INERTIA] = PARAMETER("upper.inertia", "kg.m2", EXC_MACHINE_BODIES_UPPER_INERTIA_SWING_AXIS, MASS, body.upper_inertia, "upper frame, about the swing axis"),
+    [VR_BOOM_MASS] = PARAMETER("boom.mass", "kg", EXC_MACHINE_BODIES_BOOM_MASS, MASS, body.boom.mass, "boom mass"),
+    [VR_BOOM_COM_X] = PARAMETER("boom.com[0]", "m", EXC_MACHINE_BODIES_BOOM_COM_0, NULL, body.boom.com.x, "boom centre of mass, boom frame x"),
+    [VR_BOOM_COM_Z] = PARAMETER("boom.com[1]", "m", EXC_MACHINE_BODIES_BOOM_COM_1, NULL, body.boom.com.z, "boom centre of mass, boom frame z"),
+    [VR_BOOM_INERTIA] = PARAMETER("boom.inertia", "kg.m2", EXC_MACHINE_BODIES_BOOM_INERTIA, MASS, body.boom.inertia, "boom inertia about its centre of mass"),
+    [VR_OUTER_MASS] = PARAMETER("outer_arm.mass", "kg", EXC_MACHINE_BODIES_OUTER_ARM_MASS, MASS, body.outer_arm.mass, "outer arm mass"),
+    [VR_OUTER_COM_X] = PARAMETER("outer_arm.com[0]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_0, NULL, body.outer_arm.com.x, "outer arm centre of mass, x"),
+    [VR_OUTER_COM_Z] = PARAMETER("outer_arm.com[1]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_1, NULL, body.outer_arm.com.z, "outer arm centre of mass, z"),
+    [VR_OUTER_INERTIA] = PARAMETER("outer_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_OUTER_ARM_INERTIA, MASS, body.outer_arm.inertia, "outer arm inertia about its centre of mass"),
+    [VR_INNER_MASS] = PARAMETER("inner_arm.mass", "kg", EXC_MACHINE_BODIES_INNER_ARM_MASS, MASS, body.inner_arm.mass, "sliding inner arm mass"),
+    [VR_INNER_COM_X] = PARAMETER("inner_arm.com[0]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_0, NULL, body.inner_arm.com.x, "inner arm centre of mass, x"),
+    [VR_INNER_COM_Z] = PARAMETER("inner_arm.com[1]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_1, NULL, body.inner_arm.com.z, "inner arm centre of mass, z"),
+    [VR_INNER_INERTIA] = PARAMETER("inner_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_INNER_ARM_INERTIA, MASS, body.inner_arm.inertia, "inner arm inertia about its centre of mass"),
+    [VR_BUCKET_MASS] = PARAMETER("bucket.mass", "kg", EXC_MACHINE_BODIES_BUCKET_MASS, MASS, body.bucket.mass, "bucket mass (empty)"),
+    [VR_BUCKET_COM_X] = PARAMETER("bucket.com[0]", "m", EXC_MACHINE_BODIES_BUCKET_COM_0, NULL, body.bucket.com.x, "bucket centre of mass, x"),
+    [VR_BUCKET_COM_Z] = PARAMETER("bucket.com[1]", "m", EXC_MACHINE_BODIES_BUCKET_COM_1, NULL, body.bucket.com.z, "bucket centre of mass, z"),
+    [VR_BUCKET_INERTIA] = PARAMETER("bucket.inertia", "kg.m2", EXC_MACHINE_BODIES_BUCKET_INERTIA, MASS, body.bucket.inertia, "bucket inertia about its centre of mass"),
+    [VR_ROCKER_MASS] = PARAMETER("rocker.mass", "kg", EXC_MACHINE_BODIES_ROCKER_MASS, MASS, body.rocker_mass, "rocker mass (slender rod K-J)"),
+    [VR_LINK_MASS] = PARAMETER("link.mass", "kg", EXC_MACHINE_BODIES_LINK_MASS, MASS, body.link_mass, "connecting link mass (slender rod J-L)"),
+    [VR_CYL_MASS_BOOM] = PARAMETER("boom.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BOOM_COUNT * EXC_MACHINE_CYLINDERS_BOOM_MASS, MASS, body.cylinder_mass[EXC_BOOM], "both boom cylinders, half at each pin"),
+    [VR_CYL_MASS_ARM] = PARAMETER("arm.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_ARM_COUNT * EXC_MACHINE_CYLINDERS_ARM_MASS, MASS, body.cylinder_mass[EXC_ARM], "arm cylinder, half at each pin"),
+    [VR_CYL_MASS_TELE] = PARAMETER("tele.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_TELE_COUNT * EXC_MACHINE_CYLINDERS_TELE_MASS, MASS, body.cylinder_mass[EXC_TELE], "telescopic cylinder, half on each arm"),
+    [VR_CYL_MASS_BUCKET] = PARAMETER("bucket.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BUCKET_COUNT * EXC_MACHINE_CYLINDERS_BUCKET_MASS, MASS, body.cylinder_mass[EXC_BUCKET], "bucket cylinder, half at each pin"),
+    [VR_PAYLOAD_COM_X] = PARAMETER("payload.com[0]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_0, NULL, body.payload_com.x, "payload centre of mass, bucket frame x"),
+    [VR_PAYLOAD_COM_Z] = PARAMETER("payload.com[1]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_1, NULL, body.payload_com.z, "payload centre of mass, bucket frame z"),
+    [VR_PAYLOAD_CAPACITY] = PARAMETER("payload.capacity", "kg", EXC_MACHINE_BODIES_PAYLOAD_MAX_MASS, POSITIVE, payload_capacity, "largest payload (heaped bucket)"),
+    [VR_DUMP_ANGLE] = PARAMETER("payload.dump_angle", "rad", EXC_MACHINE_MECHANICS_DUMP_ANGLE_DEG * DEG, NULL, dump_angle, "the bucket empties with theta4 above this"),
+    [VR_DUMP_TIME] = PARAMETER("payload.dump_time", "s", EXC_MACHINE_MECHANICS_DUMP_TIME, POSITIVE, dump_time, "time constant of emptying"),
+    [VR_FRICTION_PRELOAD] = PARAMETER("friction.coulomb_preload", "N", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRELOAD, MASS, friction.coulomb_preload, "seal Coulomb force at zero pressure, per cylinder"),
+    [VR_FRICTION_PRESSURE] = PARAMETER("friction.coulomb_pressure_coeff", "N/Pa", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRESSURE_COEFF, MASS, friction.coulomb_pressure_coeff, "seal Coulomb force per Pa of the two chamber pressures"),
+    [VR_FRICTION_BREAKAWAY] = PARAMETER("friction.breakaway_ratio", "1", EXC_MACHINE_HYDRAULICS_FRICTION_BREAKAWAY_RATIO, FMU_AT_LEAST(1.0), friction.breakaway_ratio, "breakaway over Coulomb force"),
+    [VR_FRICTION_STRIBECK] = PARAMETER("friction.stribeck_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_STRIBECK_VELOCITY, POSITIVE, friction.stribeck_velocity, "speed over which breakaway falls to Coulomb"),
+    [VR_FRICTION_VISCOUS] = PARAMETER("friction.viscous", "N.s/m", EXC_MACHINE_HYDRAULICS_FRICTION_VISCOUS, MASS, friction.viscous, "viscous friction per cylinder"),
+    [VR_FRICTION_SMOOTHING] = PARAMETER("friction.smoothing_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_SMOOTHING_VELOCITY, POSITIVE, friction.smoothing_velocity, "below this speed friction goes linearly through zero"),
+    [VR_STOP_K_BOOM] = PARAMETER("boom.end_stop_stiffness", "N/m", STOP_STIFFNESS(BOOM), POSITIVE, stop[EXC_BOOM].stiffness, "end stop stiffness at both stroke ends"),
+    [VR_STOP_K_ARM] = PARAMETER("arm.end_stop_stiffness", "N/m", STOP_STIFFNESS(ARM), POSITIVE, stop[EXC_ARM].stiffness, "end stop stiffness at both stroke ends"),
+    [VR_STOP_K_TELE] = PARAMETER("tele.end_stop_stiffness", "N/m", STOP_STIFFNESS(TELE), POSITIVE, stop[EXC_TELE].stiffness, "end stop stiffness at both stroke ends"),
+    [VR_STOP_K_BUCKET] = PARAMETER("bucket.end_stop_stiffness", "N/m", STOP_STIFFNESS(BUCKET), POSITIVE, stop[EXC_BUCKET].stiffness, "end stop stiffness at both stroke ends"),
+    [VR_STOP_C_BOOM] = PARAMETER("boom.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_BOOM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_ARM] = PARAMETER("arm.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_ARM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_TELE] = PARAMETER("tele.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_TELE].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_BUCKET] = PARAMETER("bucket.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_BUCKET].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_SOIL_DENSITY] = PARAMETER("soil.density", "kg/m3", EXC_MACHINE_SOIL_DENSITY, MASS, soil.density, "soil bulk density"),
+    [VR_SOIL_COHESION] = PARAMETER("soil.cohesion", "Pa", EXC_MACHINE_SOIL_COHESION, MASS, soil.cohesion, "soil cohesion"),
+    [VR_SOIL_FRICTION] = PARAMETER("soil.friction_angle", "rad", EXC_MACHINE_SOIL_FRICTION_ANGLE_DEG * DEG, FMU_BETWEEN(0.0, 1.4), soil.friction_angle, "internal friction angle"),
+    [VR_SOIL_METAL_FRICTION] = PARAMETER("soil.metal_friction_angle", "rad", EXC_MACHINE_SOIL_SOIL_METAL_FRICTION_DEG * DEG, FMU_BETWEEN(0.0, 1.4), soil.metal_friction, "soil-tool friction angle"),
+    [VR_SOIL_ADHESION] = PARAMETER("soil.adhesion", "Pa", EXC_MACHINE_SOIL_ADHESION, MASS, soil.adhesion, "soil-tool adhesion"),
+    [VR_SOIL_SURCHARGE] = PARAMETER("soil.surcharge", "Pa", EXC_MACHINE_SOIL_SURCHARGE, MASS, soil.surcharge, "surcharge pressure on the surface"),
+    [VR_SOIL_WIDTH] = PARAMETER("soil.cutting_width", "m", EXC_MACHINE_BODIES_BUCKET_WIDTH, POSITIVE, soil.width, "cutting width (the bucket's)"),
+    [VR_SOIL_MAX_DAMPING] = PARAMETER("soil.max_damping", "N.s/m", EXC_MACHINE_MECHANICS_SOIL_MAX_DAMPING, POSITIVE, soil.max_damping, "the soil acts at most this stiffly below the smoothing speed"),
+    [VR_SOIL_SMOOTHING] = PARAMETER("soil.smoothing_velocity", "m/s", EXC_MACHINE_MECHANICS_SOIL_SMOOTHING_VELOCITY, POSITIVE, soil.smoothing_velocity, "the soil force fades in over this tip speed"),
+#define PROFILE(i)                                                                                               \
+    [VR_PROFILE_X0 + i] = PARAMETER("soil.profile_x[" #i "]", "m", 0.0, NULL, soil.profile_x[i],               \
+                                    "ground profile point, world x (a point not right of the one before ends the profile)"), \
+    [VR_PROFILE_Z0 + i] = PARAMETER("soil.profile_z[" #i "]", "m", EXC_MACHINE_SOIL_GROUND_HEIGHT, NULL, soil.profile_z[i], \
+                                    "ground profile point, height")
+    PROFILE(0), PROFILE(1), PROFILE(2), PROFILE(3), PROFILE(4), PROFILE(5), PROFILE(6), PROFILE(7),
+    [VR_INITIAL_SWING] = PARAMETER("initial.swing_angle", "rad", 0.0, NULL, initial[EXC_SWING], "initial upper-frame angle"),
+    [VR_INITIAL_BOOM] = PARAMETER("initial.boom.length", "m", EXC_MACHINE_CYLINDERS_BOOM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BOOM_STROKE, NULL, initial[EXC_BOOM], "initial boom cylinder length"),
+    [VR_INITIAL_ARM] = PARAMETER("initial.arm.length", "m", EXC_MACHINE_CYLINDERS_ARM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_ARM_STROKE, NULL, initial[EXC_ARM], "initial arm cylinder length"),
+    [VR_INITIAL_TELE] = PARAMETER("initial.tele.length", "m", EXC_MACHINE_CYLINDERS_TELE_LMIN, NULL, initial[EXC_TELE], "initial telescopic cylinder length"),
+    [VR_INITIAL_BUCKET] = PARAMETER("initial.bucket.length", "m", EXC_MACHINE_CYLINDERS_BUCKET_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BUCKET_STROKE, NULL, initial[EXC_BUCKET], "initial bucket cylinder length"),
+    [VR_INITIAL_PAYLOAD] = PARAMETER("initial.payload", "kg", 0.0, MASS, initial_payload, "soil in the bucket at the start"),
+    [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, MASS, tank_pressure, "pressure at which a chamber adds no seal friction"),
+    [VR_TOLERANCE] = PARAMETER("solver.relative_tolerance", "1", EXC_MACHINE_MECHANICS_SOLVER_RELATIVE_TOLERANCE, FMU_BETWEEN(1e-14, 1e-2), tolerance, "largest relative tolerance of the integrator"),
+    [VR_MAX_STEP] = PARAMETER("solver.max_step", "s", EXC_MACHINE_MECHANICS_SOLVER_MAX_STEP, POSITIVE, max_step, "largest integrator step"),
+    [VR_ACCEPTED_STEPS] = COUNTER("solver.accepted_steps", accepted_steps, "integrator steps taken (Co-Simulation)"),
+    [VR_REJECTED_STEPS] = COUNTER("solver.rejected_steps", rejected_steps, "integrator steps rejected by the error control"),
+    [VR_EVALUATIONS] = COUNTER("solver.evaluations", evaluations, "evaluations of the equations of motion"),
+};
+
+const fmu_model fmu_model_definition = {
+    .identifier = "Mechanics",
+    .description = "Multibody attachment of a telescopic excavator: swing, boom, arm, telescopic arm, bucket "
+                   "four-bar, seal friction, end stops and soil cutting (FEE/McKyes)",
+    .version = "0.1.0",
+    .variables = variables,
+    .variable_count = VR_COUNT,
+    .data_size = sizeof(mechanics),
+    .data_version = 1,
+    .default_experiment = {0.0, 10.0, 1e-6, 1e-3},
+    .reset = reset,
+    .validate = validate,
+    .initialize = initialize,
+    .evaluate = evaluate,
+    .advance = advance,
+};

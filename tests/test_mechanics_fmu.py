@@ -1,0 +1,318 @@
+"""Mechanics FMU, run as an importer would (FMPy), against independent computations: energy
+conservation, static holding by virtual work, the swing's inertia, the Fundamental Earthmoving
+Equation, end stops, and refusing bad input."""
+from __future__ import annotations
+
+import ctypes
+import math
+import tomllib
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from cosim import kinematics as kin
+from cosim.dynamics_twin import DynamicsTwin
+from cosim.twin import Twin
+from fmu_helpers import ROOT, Instance, fails, fmu_path
+
+MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding="utf-8"))
+CYLINDERS = ("boom", "arm", "tele", "bucket")
+JOINT_OF = {"boom": 1, "arm": 2, "tele": 3, "bucket": 4}
+NO_FRICTION = {"friction.coulomb_preload": 0.0, "friction.coulomb_pressure_coeff": 0.0, "friction.viscous": 0.0}
+NO_SOIL = {"soil.profile_z[0]": -50.0}
+KEEP_PAYLOAD = {"payload.dump_angle": math.pi}  # an open bucket would otherwise empty itself
+STEP = 1e-3
+
+
+@pytest.fixture(scope="module")
+def twins():
+    return Twin.from_machine(MACHINE), DynamicsTwin.from_machine(MACHINE)
+
+
+def initial_pose(lengths) -> dict[str, float]:
+    return {"initial.swing_angle": float(lengths[0]),
+            **{f"initial.{c}.length": float(lengths[i + 1]) for i, c in enumerate(CYLINDERS)}}
+
+
+def holding_forces(twins, lengths, payload: float) -> dict[str, float]:
+    """Cylinder forces that hold the pose, by virtual work from the CasADi twins (independent of
+    the FMU's C code): F_c = g_j(q) / (d length_c / d q_j)."""
+    twin, dynamics = twins
+    q = kin.cylinders_to_joints(lengths)
+    gravity = np.asarray(dynamics.gravity(q, payload)).ravel()
+    dlength = np.diag(np.asarray(twin.actuators_jacobian(q)))
+    return {f"{c}.force": float(gravity[j] / dlength[j]) for c, j in JOINT_OF.items()}
+
+
+def run(instance: Instance, seconds: float, record: tuple[str, ...] = ()) -> np.ndarray:
+    """doStep for `seconds` from where the instance is, recording the named outputs each step."""
+    rows, t = [], getattr(instance, "time", 0.0)
+    for _ in range(int(round(seconds / STEP))):
+        instance.fmu.doStep(t, STEP)
+        t += STEP
+        if record:
+            rows.append(instance.get(*record))
+    instance.time = t
+    return np.array(rows)
+
+
+def derivatives(instance: Instance, count: int = 15) -> np.ndarray:
+    values = (ctypes.c_double * count)()
+    instance.fmu.getDerivatives(values, count)
+    return np.array(values)
+
+
+def random_lengths(rng, margin: float = 0.1) -> np.ndarray:
+    lo, hi = kin.default().actuator_limits()
+    lengths = rng.uniform(lo + margin * (hi - lo), hi - margin * (hi - lo))
+    lengths[0] = rng.uniform(-1.0, 1.0)
+    return lengths
+
+
+def test_fmpy_validates_the_fmu():
+    """FMPy's validation finds no problem in Mechanics.fmu."""
+    assert validate_fmu(str(fmu_path("Mechanics"))) == []
+
+
+def test_free_fall_conserves_energy():
+    """Without friction, soil, damping or forces the attachment falls under gravity for 5 s (into
+    its elastic end stops and back) with T + V - (work of the stops) constant to 1e-6 of the
+    kinetic energy it reaches."""
+    m = Instance("Mechanics")
+    m.start(**NO_FRICTION, **NO_SOIL, **{f"{c}.end_stop_damping_ratio": 0.0 for c in CYLINDERS},
+            **{"solver.relative_tolerance": 1e-10})
+    e0 = sum(m.get("energy.kinetic", "energy.potential"))
+    trace = run(m, 5.0, ("energy.kinetic", "energy.potential", "energy.end_stop_work", "energy.input_work"))
+    balance = trace[:, 0] + trace[:, 1] - trace[:, 2] - e0
+    assert trace[:, 0].max() > 1e4
+    assert np.all(trace[:, 3] == 0.0)
+    assert np.max(np.abs(balance)) < 1e-6 * trace[:, 0].max()
+    m.free()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_holding_forces_leave_no_acceleration(twins, seed):
+    """Forces computed independently by virtual work against gravity leave random poses with random
+    payloads without acceleration (Model Exchange derivatives, 1e-9 rad/s^2 or m/s^2)."""
+    rng = np.random.default_rng(seed)
+    lengths = random_lengths(rng)
+    payload = float(rng.uniform(0.0, 1800.0))
+    q = kin.cylinders_to_joints(lengths)
+    m = Instance("Mechanics", kind="ME")
+    m.start(**initial_pose(lengths), **{"initial.payload": payload}, **NO_SOIL, **KEEP_PAYLOAD)
+    m.set_named(holding_forces(twins, lengths, payload))
+    rates = derivatives(m)
+    assert rates[:5] == pytest.approx(np.zeros(5), abs=1e-15)
+    assert np.max(np.abs(rates[5:10])) < 1e-9
+    assert m.get("joint.theta2")[0] == pytest.approx(q[1], abs=1e-12)
+    m.free()
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_static_holding_by_virtual_work(twins, seed):
+    """The same forces hold the machine still over 1 s in Co-Simulation: drift under 1e-6 m."""
+    rng = np.random.default_rng(seed)
+    lengths = random_lengths(rng)
+    payload = float(rng.uniform(0.0, 1800.0))
+    m = Instance("Mechanics")
+    m.start(**initial_pose(lengths), **{"initial.payload": payload}, **NO_FRICTION, **NO_SOIL, **KEEP_PAYLOAD)
+    m.set_named(holding_forces(twins, lengths, payload))
+    trace = run(m, 1.0, tuple(f"{c}.length" for c in CYLINDERS))
+    assert np.max(np.abs(trace - lengths[1:])) < 1e-6
+    m.free()
+
+
+def test_swing_accelerates_with_torque_over_inertia(twins):
+    """With the attachment held, a constant swing torque gives the angular acceleration
+    torque / I_total (1e-6 relative), I_total from the bodies by the CasADi twin."""
+    lengths = np.array([0.3, 2.6, 2.8, 2.2, 2.1])
+    payload, torque, seconds = 900.0, 2.0e4, 0.05
+    m = Instance("Mechanics")
+    m.start(**initial_pose(lengths), **{"initial.payload": payload}, **NO_FRICTION, **NO_SOIL, **KEEP_PAYLOAD)
+    m.set_named({**holding_forces(twins, lengths, payload), "swing.torque": torque})
+    run(m, seconds)
+    speed, angle = m.get("swing.speed", "swing.angle")
+    inertia = float(twins[1].swing_inertia(kin.cylinders_to_joints(lengths), payload))
+    assert speed / seconds == pytest.approx(torque / inertia, rel=1e-6)
+    assert (angle - lengths[0]) == pytest.approx(0.5 * torque / inertia * seconds ** 2, rel=1e-6)
+    m.free()
+
+
+# ---- soil ---------------------------------------------------------------------------------------
+
+def fee_force(depth: float, rake: float) -> float:
+    """McKyes' FEE for the machine file's soil and bucket, least force over the failure angle."""
+    soil = MACHINE["soil"]
+    phi, delta = math.radians(soil["friction_angle_deg"]), math.radians(soil["soil_metal_friction_deg"])
+    beta = np.radians(np.linspace(1.0, 89.0, 200001))
+    denominator = np.cos(rake + delta) + np.sin(rake + delta) / np.tan(beta + phi)
+    cot_a, cot_b, cot_bp = 1 / math.tan(rake), 1 / np.tan(beta), 1 / np.tan(beta + phi)
+    n_gamma = (cot_a + cot_b) / (2 * denominator)
+    n_c = (1 + cot_b * cot_bp) / denominator
+    n_q = (cot_a + cot_b) / denominator
+    n_a = (1 - cot_a * cot_bp) / denominator
+    g = MACHINE["environment"]["gravity"]
+    per_width = (soil["density"] * g * depth ** 2 * n_gamma + soil["cohesion"] * depth * n_c
+                 + soil["surcharge"] * depth * n_q + soil["adhesion"] * depth * n_a)
+    per_width = np.where(denominator > 1e-6, per_width, np.inf)
+    return float(per_width.min() * MACHINE["bodies"]["bucket"]["width"])
+
+
+def cutting_state(depth: float, rake_deg: float, speed: float):
+    """States (q, qd) with the tip `depth` below flat ground at z = 0, the blade (tip -> G) at the
+    rake angle, moving horizontally towards the machine at `speed` with constant pitch."""
+    pitch = math.radians(-180.0 + rake_deg)  # G -> tip points down and forward of the blade
+    k = kin.default()
+    for a3 in np.linspace(2.3, 3.0, 15):
+        q, _, ok = k.inverse_feasible(6.2, 0.0, -depth, pitch, a3)
+        if ok:
+            break
+    jacobian = k.forward_jacobian(q)[:, [0, 1, 2, 4]]
+    qd = np.zeros(5)
+    qd[[0, 1, 2, 4]] = np.linalg.solve(jacobian, [-speed, 0.0, 0.0, 0.0])
+    return q, qd
+
+
+def model_exchange_at(q, qd, payload: float = 0.0) -> Instance:
+    m = Instance("Mechanics", kind="ME")
+    m.start()
+    states = np.concatenate([q, qd, [payload, 0.0, 0.0, 0.0, 0.0]])
+    m.fmu.setContinuousStates((ctypes.c_double * len(states))(*states), len(states))
+    return m
+
+
+@pytest.mark.parametrize("depth,rake_deg,speed", [(0.2, 60.0, 0.5), (0.35, 45.0, 0.3), (0.3, 75.0, 1.0)])
+def test_soil_force_is_the_fundamental_earthmoving_equation(depth, rake_deg, speed):
+    """A horizontal drag at constant depth meets the FEE force of an independent calculation (1 %),
+    against the motion; the payload grows at the swept-volume rate rho w d v."""
+    q, qd = cutting_state(depth, rake_deg, speed)
+    m = model_exchange_at(q, qd)
+    fx, fy, fz, d = m.get("soil.force_x", "soil.force_y", "soil.force_z", "soil.depth")
+    assert d == pytest.approx(depth, abs=1e-9)
+    full = fee_force(depth, math.radians(rake_deg))
+    # the force fades in over the smoothing speed, widened so the soil is never stiffer than max_damping
+    smoothing = max(MACHINE["mechanics"]["soil_smoothing_velocity"], full / MACHINE["mechanics"]["soil_max_damping"])
+    expected = full * speed / math.hypot(speed, smoothing)
+    assert fx == pytest.approx(expected, rel=0.01)  # the tip moves to -x: the soil pushes to +x
+    assert abs(fy) < 1e-9 and abs(fz) < 1e-6 * abs(fx)
+    rates = derivatives(m)
+    swept = MACHINE["soil"]["density"] * MACHINE["bodies"]["bucket"]["width"] * depth * speed
+    assert rates[10] == pytest.approx(swept, rel=1e-9)
+    m.free()
+
+
+def test_payload_stops_at_capacity_and_no_force_above_ground():
+    """A full bucket takes no more soil; above the surface there is no soil force."""
+    q, qd = cutting_state(0.3, 60.0, 0.5)
+    full = model_exchange_at(q, qd, payload=MACHINE["bodies"]["payload"]["max_mass"])
+    assert derivatives(full)[10] == pytest.approx(0.0, abs=1e-12)
+    full.free()
+    q_above, qd_above = cutting_state(-0.05, 60.0, 0.5)  # 5 cm above the ground
+    above = model_exchange_at(q_above, qd_above)
+    assert above.get("soil.force_x", "soil.force_y", "soil.force_z", "soil.depth") == [0.0, 0.0, 0.0, 0.0]
+    above.free()
+
+
+# ---- end stops ----------------------------------------------------------------------------------
+
+def largest_force(cylinder: str) -> float:
+    c = MACHINE["cylinders"][cylinder]
+    return c["count"] * MACHINE["hydraulics"]["relief_pressure_bar"] * 1e5 * math.pi / 4 * c["bore"] ** 2
+
+
+@pytest.mark.parametrize("cylinder", CYLINDERS)
+def test_end_stop_holds_the_largest_force(twins, cylinder):
+    """Driven by its largest hydraulic force (relief pressure on the cap side) from 2 mm before its
+    stroke end, a cylinder penetrates the stop by under 5 mm, and the stops take energy out of the
+    motion, never in."""
+    lo, hi = kin.default().actuator_limits()
+    index = CYLINDERS.index(cylinder) + 1
+    lengths = 0.5 * (lo + hi)
+    lengths[0] = 0.0
+    lengths[index] = hi[index] - 0.002
+    m = Instance("Mechanics")
+    m.start(**initial_pose(lengths), **NO_SOIL)
+    forces = holding_forces(twins, lengths, 0.0)
+    forces[f"{cylinder}.force"] = largest_force(cylinder)
+    m.set_named(forces)
+    e0 = sum(m.get("energy.kinetic", "energy.potential"))
+    trace = run(m, 1.0, (f"{cylinder}.length", "energy.end_stop_work"))
+    assert trace[:, 0].max() > hi[index]  # it did reach the stop
+    assert trace[:, 0].max() - hi[index] < 5e-3
+    kinetic, potential, work, friction, stops = m.get("energy.kinetic", "energy.potential", "energy.input_work",
+                                                       "energy.friction_loss", "energy.end_stop_work")
+    assert stops <= 0.0
+    stop_spring = 0.5 * m.get(f"{cylinder}.end_stop_stiffness")[0] * (trace[-1, 0] - hi[index]) ** 2
+    assert kinetic + potential + stop_spring <= e0 + work - friction + 1e-6 * abs(work)
+    m.free()
+
+
+# ---- robustness ---------------------------------------------------------------------------------
+
+def test_initial_length_outside_stroke_is_refused():
+    """An initial cylinder length outside its stroke is refused at initialization, naming it."""
+    m = Instance("Mechanics", logging_on=True)
+    m.fmu.setupExperiment(startTime=0.0)
+    m.fmu.enterInitializationMode()
+    m.set_named({"initial.arm.length": 4.0})
+    assert fails(m.fmu.exitInitializationMode) == 3
+    assert "arm cylinder length" in m.errors() and "4" in m.errors()
+    m.free()
+
+
+def test_negative_mass_is_refused():
+    """A negative body mass is refused with the parameter named."""
+    m = Instance("Mechanics", logging_on=True)
+    m.fmu.setupExperiment(startTime=0.0)
+    m.fmu.enterInitializationMode()
+    status = None
+    try:
+        m.set_named({"bucket.mass": -10.0})
+        m.fmu.exitInitializationMode()
+    except Exception as error:  # refused either when set or at exit of initialization
+        status = getattr(error, "status", None)
+    assert status == 3
+    assert "bucket.mass" in m.errors()
+    m.free()
+
+
+def test_nan_force_is_refused():
+    """A NaN input force is refused (fmi2Error) with the variable named in the log."""
+    m = Instance("Mechanics", logging_on=True)
+    m.start(**NO_SOIL)
+    assert fails(m.fmu.setReal, m.vr("boom.force"), [float("nan")]) == 3
+    assert "boom.force" in m.errors()
+    m.free()
+
+
+def test_full_speed_into_the_soil_and_stroke_ends_does_not_crash(twins):
+    """Full force down into hard clay from high up, then every cylinder driven to an end: the FMU
+    keeps stepping or says why it cannot, and never crashes."""
+    lo, hi = kin.default().actuator_limits()
+    lengths = 0.5 * (lo + hi)
+    m = Instance("Mechanics", logging_on=True)
+    m.start(**initial_pose(lengths), **{"soil.cohesion": 68.95e3, "soil.friction_angle": math.radians(34.0)})
+    forces = {f"{c}.force": -largest_force(c) for c in CYLINDERS}
+    m.set_named(forces)
+    run(m, 1.0)
+    m.set_named({f"{c}.force": largest_force(c) for c in CYLINDERS})
+    run(m, 1.0)
+    values = m.get(*(f"{c}.length" for c in CYLINDERS), "tip.z", "soil.depth")
+    assert all(math.isfinite(v) for v in values)
+    assert all(lo[i + 1] - 5e-3 < values[i] < hi[i + 1] + 5e-3 for i in range(4))
+    m.free()
+
+
+def test_runs_alone_in_simulate_fmu_with_an_input_file(tmp_path):
+    """FMPy's simulate_fmu runs the FMU from a table of input forces, no project code involved."""
+    time = np.linspace(0.0, 1.0, 11)
+    signals = np.zeros(len(time), dtype=[("time", float), ("boom.force", float), ("bucket.force", float)])
+    signals["time"] = time
+    signals["boom.force"] = 4.0e5
+    signals["bucket.force"] = np.linspace(0.0, 5e4, len(time))
+    result = simulate_fmu(str(fmu_path("Mechanics")), stop_time=1.0, step_size=1e-3, input=signals,
+                          output=["boom.length", "bucket.length", "tip.z"], output_interval=0.01)
+    assert len(result) > 90 and np.all(np.isfinite(result["boom.length"]))
+    assert result["boom.length"][-1] != result["boom.length"][0]
