@@ -51,12 +51,14 @@ def force_profile(seconds: float, soil_depth: float | None) -> tuple[np.ndarray,
     return profile, parameters
 
 
-def time_steps(name: str, profile: np.ndarray, pose: dict[str, float] | None) -> tuple[list[float], FMU2Slave, dict]:
+def time_steps(name: str, profile: np.ndarray, pose: dict[str, float] | None, method: int = 0
+               ) -> tuple[list[float], FMU2Slave, dict]:
     fmu, vr = instance(name)
     fmu.setupExperiment(startTime=0.0)
     fmu.enterInitializationMode()
     if pose:
         fmu.setReal([vr[k] for k in pose], list(pose.values()))
+        fmu.setInteger([vr["solver.method"]], [method])
     fmu.exitInitializationMode()
     inputs = ([vr["swing.torque"]] + [vr[f"{c}.force"] for c in CYLINDERS]) if pose else \
         [vr["swing.reference"]] + [vr[f"{c}.reference"] for c in CYLINDERS]
@@ -77,32 +79,63 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=35.0)
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
+    print(f"communication step {STEP * 1e3:g} ms, {args.seconds:g} s profiles, best of {args.repeats} runs; "
+          "us per step: median (mean)")
+    print(f"  {'case':<44}{'loop':>16}{'ratio':>7}{'itself':>9}{'steps':>7}{'rej.':>6}{'evals':>7}")
     for label, depth in (("no soil", None), ("tip starting 0.25 m deep in sandy loam", 0.25)):
         profile, parameters = force_profile(args.seconds, depth)
         steps = len(profile)
-        rows = []
-        for _ in range(args.repeats):
-            base, controller, _ = time_steps("Controller", profile, None)
-            controller.terminate()
-            controller.freeInstance()
-            mech, mechanics, vr = time_steps("Mechanics", profile, parameters)
-            rows.append((statistics.median(base), statistics.median(mech), statistics.mean(mech)))
-        counters = dict(zip(("accepted", "rejected", "evaluations", "loss"),
-                            mechanics.getReal([vr["solver.accepted_steps"], vr["solver.rejected_steps"],
-                                               vr["solver.evaluations"], vr["energy.soil_loss"]])))
-        mechanics.terminate()
-        mechanics.freeInstance()
-        base, mech, mean = (min(r[i] for r in rows) for i in range(3))
-        print(f"{label}: {steps} communication steps of {STEP * 1e3:g} ms, best of {args.repeats} runs")
-        print(f"  {'':<34}{'us/step':>10}{'ratio':>8}")
-        print(f"  {'baseline: Controller.fmu loop':<34}{base * 1e6:>10.2f}{1.0:>8.2f}")
-        print(f"  {'Mechanics.fmu loop, median':<34}{mech * 1e6:>10.2f}{mech / base:>8.2f}")
-        print(f"  {'Mechanics.fmu loop, mean':<34}{mean * 1e6:>10.2f}{mean / base:>8.2f}")
-        print(f"  {'Mechanics itself (median - base)':<34}{(mech - base) * 1e6:>10.2f}")
-        print(f"  integrator: {counters['accepted'] / steps:.2f} accepted, {counters['rejected'] / steps:.2f} rejected "
-              f"steps, {counters['evaluations'] / steps:.1f} evaluations per communication step; "
-              f"soil work {counters['loss'] / 1e3:.1f} kJ")
+        base = min(statistics.median(time_steps("Controller", profile, None)[0]) for _ in range(args.repeats))
+        print(f"  {'baseline: Controller.fmu loop':<44}{base * 1e6:>9.2f}{'':>7}{1.0:>7.2f}")
+        for method, name in ((0, "Bogacki-Shampine 3(2)"), (1, "Dormand-Prince 5(4)")):
+            best = None
+            for _ in range(args.repeats):
+                times, fmu, vr = time_steps("Mechanics", profile, parameters, method)
+                counters = fmu.getReal([vr["solver.accepted_steps"], vr["solver.rejected_steps"],
+                                        vr["solver.evaluations"]])
+                fmu.terminate()
+                fmu.freeInstance()
+                row = (statistics.median(times), statistics.mean(times), counters)
+                best = row if best is None or row[0] < best[0] else best
+            median, mean, (accepted, rejected, evaluations) = best
+            print(f"  {label + ', ' + name:<44}{median * 1e6:>9.2f} ({mean * 1e6:>5.1f}){median / base:>7.2f}"
+                  f"{(median - base) * 1e6:>9.2f}{accepted / steps:>7.2f}{rejected / steps:>6.2f}"
+                  f"{evaluations / steps:>7.1f}")
+    print("itself: the Mechanics loop's median minus the baseline's; steps, rejected steps and evaluations of "
+          "the equations per communication step")
+    print_accuracy(args.seconds)
 
+
+def tip_path(profile: np.ndarray, parameters: dict[str, float], method: int, tolerance: float) -> np.ndarray:
+    fmu, vr = instance("Mechanics")
+    fmu.setupExperiment(startTime=0.0)
+    fmu.enterInitializationMode()
+    fmu.setReal([vr[k] for k in parameters] + [vr["solver.relative_tolerance"]],
+                list(parameters.values()) + [tolerance])
+    fmu.setInteger([vr["solver.method"]], [method])
+    fmu.exitInitializationMode()
+    inputs = [vr["swing.torque"]] + [vr[f"{c}.force"] for c in CYLINDERS]
+    outputs = [vr["tip.x"], vr["tip.y"], vr["tip.z"]]
+    path, t = [], 0.0
+    for row in profile:
+        fmu.setReal(inputs, [float(v) for v in row])
+        fmu.doStep(t, STEP)
+        t += STEP
+        path.append(fmu.getReal(outputs))
+    fmu.terminate()
+    fmu.freeInstance()
+    return np.array(path)
+
+
+def print_accuracy(seconds: float) -> None:
+    """Tip path of each method at the default tolerance against Dormand-Prince at 1e-12."""
+    print(f"\naccuracy: largest tip distance from a Dormand-Prince 5(4) run at tolerance 1e-12, {seconds:g} s")
+    for label, depth in (("no soil", None), ("tip in sandy loam", 0.25)):
+        profile, parameters = force_profile(seconds, depth)
+        reference = tip_path(profile, parameters, 1, 1e-12)
+        for method, name in ((0, "Bogacki-Shampine 3(2)"), (1, "Dormand-Prince 5(4)")):
+            error = np.max(np.linalg.norm(tip_path(profile, parameters, method, 1e-6) - reference, axis=1))
+            print(f"  {label + ', ' + name:<44}{error * 1e3:>10.4f} mm")
 
 if __name__ == "__main__":
     main()

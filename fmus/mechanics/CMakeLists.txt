@@ -7,7 +7,7 @@ target_link_libraries(excavator_mechanics PRIVATE m)
 set_target_properties(excavator_mechanics PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 # The FMU: the equations of motion, contact forces and the integrator, over the kinematic maps.
-add_library(mechanics_model STATIC attachment.c contact.c ${CMAKE_CURRENT_SOURCE_DIR}/../common/ode_dopri5.c)
+add_library(mechanics_model STATIC attachment.c contact.c ${CMAKE_CURRENT_SOURCE_DIR}/../common/ode_erk.c)
 add_dependencies(mechanics_model machine_defaults)
 target_include_directories(mechanics_model PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/../common
                                                   ${GENERATED_DIR})

@@ -19,18 +19,22 @@ double seal_friction(const friction_params *f, double velocity, double pressure_
 }
 
 /* Kelvin-Voigt contact that may push but never pull: the damper acts only while the sum stays
- * repulsive, so the stop can only take energy out of the motion. */
+ * repulsive, so the stop can only take energy out of the motion. The damping grows in over the
+ * first tenth of a millimetre, so the force stays continuous when the rod leaves the stop. */
 double end_stop_force(const end_stop_params *s, double length, double velocity, double len_min, double len_max,
                       double effective_mass)
 {
+    const double damping_onset = 1e-4; /* m */
     double damping = 2.0 * s->damping_ratio * sqrt(s->stiffness * effective_mass);
-    if (length < len_min) {
-        return fmax(0.0, s->stiffness * (len_min - length) - damping * velocity);
+    double penetration = length < len_min ? len_min - length : length - len_max;
+    double force;
+    if (penetration <= 0.0) {
+        return 0.0;
     }
-    if (length > len_max) {
-        return -fmax(0.0, s->stiffness * (length - len_max) + damping * velocity);
-    }
-    return 0.0;
+    damping *= fmin(penetration / damping_onset, 1.0);
+    /* velocity into the stop is positive at the upper end, negative at the lower end */
+    force = fmax(0.0, s->stiffness * penetration + damping * (length < len_min ? -velocity : velocity));
+    return length < len_min ? force : -force;
 }
 
 double ground_height(const soil_params *s, double x)
@@ -56,20 +60,37 @@ double ground_height(const soil_params *s, double x)
  * angle beta, the common denominator D = cos(alpha + delta) + sin(alpha + delta) cot(beta + phi):
  *   N_gamma = (cot alpha + cot beta) / (2 D),  N_c = (1 + cot beta cot(beta + phi)) / D,
  *   N_q = (cot alpha + cot beta) / D,          N_a = (1 - cot alpha cot(beta + phi)) / D. */
-double fee_force_per_width(const soil_params *s, double depth, double rake, double beta)
+/* What depends on the cut and not on the failure plane: per width, the weights of N_gamma, N_c,
+ * N_q, N_a, and the rake's trigonometry. */
+typedef struct {
+    double weight, cohesion, surcharge, adhesion; /* rho g d^2, c d, q d, c_a d */
+    double cot_rake, cos_rake_friction, sin_rake_friction, friction_angle;
+} fee_cut;
+
+static fee_cut fee_setup(const soil_params *s, double depth, double rake)
 {
-    double cot_a = 1.0 / tan(rake), cot_b = 1.0 / tan(beta), cot_bp = 1.0 / tan(beta + s->friction_angle);
-    double denominator = cos(rake + s->metal_friction) + sin(rake + s->metal_friction) * cot_bp;
-    double n_gamma, n_c, n_q, n_a;
+    fee_cut cut;
+    cut.weight = s->density * s->gravity * depth * depth;
+    cut.cohesion = s->cohesion * depth;
+    cut.surcharge = s->surcharge * depth;
+    cut.adhesion = s->adhesion * depth;
+    cut.cot_rake = 1.0 / tan(rake);
+    cut.cos_rake_friction = cos(rake + s->metal_friction);
+    cut.sin_rake_friction = sin(rake + s->metal_friction);
+    cut.friction_angle = s->friction_angle;
+    return cut;
+}
+
+static double fee_on_plane(const fee_cut *cut, double beta)
+{
+    double cot_b = 1.0 / tan(beta), cot_bp = 1.0 / tan(beta + cut->friction_angle);
+    double denominator = cut->cos_rake_friction + cut->sin_rake_friction * cot_bp;
+    double wedge = cut->cot_rake + cot_b;
     if (!(denominator > 1e-6)) {
         return INFINITY; /* no equilibrium of the wedge on this failure plane */
     }
-    n_gamma = (cot_a + cot_b) / (2.0 * denominator);
-    n_c = (1.0 + cot_b * cot_bp) / denominator;
-    n_q = (cot_a + cot_b) / denominator;
-    n_a = (1.0 - cot_a * cot_bp) / denominator;
-    return s->density * s->gravity * depth * depth * n_gamma + s->cohesion * depth * n_c
-           + s->surcharge * depth * n_q + s->adhesion * depth * n_a;
+    return (0.5 * cut->weight * wedge + cut->cohesion * (1.0 + cot_b * cot_bp) + cut->surcharge * wedge
+            + cut->adhesion * (1.0 - cut->cot_rake * cot_bp)) / denominator;
 }
 
 /* The soil fails on the plane that needs the least force (passive earth pressure): scan beta,
@@ -81,8 +102,9 @@ static double least_force_plane(const soil_params *s, double depth, double rake,
     const int scan = 16;
     double step = (hi - lo) / scan, x[3], f[3], best = INFINITY;
     int i, best_i = 1;
+    const fee_cut cut = fee_setup(s, depth, rake);
     for (i = 1; i < scan; i++) {
-        double value = fee_force_per_width(s, depth, rake, lo + i * step);
+        double value = fee_on_plane(&cut, lo + i * step);
         if (value < best) {
             best = value;
             best_i = i;
@@ -90,7 +112,7 @@ static double least_force_plane(const soil_params *s, double depth, double rake,
     }
     for (i = 0; i < 3; i++) {
         x[i] = lo + (best_i - 1 + i) * step;
-        f[i] = fee_force_per_width(s, depth, rake, x[i]);
+        f[i] = fee_on_plane(&cut, x[i]);
     }
     for (i = 0; i < 4 && isfinite(f[0]) && isfinite(f[2]); i++) {
         /* vertex of the parabola through the three points, kept inside the bracket */
@@ -103,7 +125,7 @@ static double least_force_plane(const soil_params *s, double depth, double rake,
         if (!(vertex > x[0] && vertex < x[2])) {
             break;
         }
-        value = fee_force_per_width(s, depth, rake, vertex);
+        value = fee_on_plane(&cut, vertex);
         if (vertex < x[1]) {
             if (value < f[1]) {
                 x[2] = x[1], f[2] = f[1], x[1] = vertex, f[1] = value;

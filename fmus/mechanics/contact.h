@@ -65,7 +65,4 @@ typedef struct {
 void soil_cutting(const soil_params *s, const double tip[3], const double tip_velocity[3], const double blade_up[3],
                   soil_cut *out);
 
-/* McKyes' total force per unit width for depth d, rake alpha and failure angle beta (N/m). */
-double fee_force_per_width(const soil_params *s, double depth, double rake, double beta);
-
 #endif

@@ -4,12 +4,9 @@
  * States: q (theta1, theta2, theta3, a3, theta4), qd, the payload's mass, and four energy
  * accounts (work of the hydraulic forces, friction loss, soil loss, work of the end stops), so
  * that every run carries its own energy balance. Equations of motion: attachment.c (model:
- * README.md); friction, end stops and soil: contact.c. Integration: Dormand-Prince 5(4) with step
- * control. Its stability bound follows the fastest modes (end stops about 70 Hz, friction and soil
- * damping at rest about 1e3 1/s) with one or two steps per millisecond; a linearly implicit
- * Rosenbrock-W method (ROS34PW2) was tried and rejected about half its steps at the end stops'
- * contact kink, where a Jacobian taken on one side of the kink misses the stiff spring
- * (fmus/mechanics/README.md, "Integrator").
+ * README.md); friction, end stops and soil: contact.c. Integration: an explicit embedded
+ * Runge-Kutta pair with step control, Bogacki-Shampine 3(2) by default (solver.method = 1:
+ * Dormand-Prince 5(4)); why, with the measurements: README.md, "Integrator".
  */
 #include <math.h>
 #include <stddef.h>
@@ -20,7 +17,7 @@
 #include "contact.h"
 #include "fmu_model.h"
 #include "machine_defaults.h"
-#include "ode_dopri5.h"
+#include "ode_erk.h"
 
 #define PI 3.14159265358979323846
 #define BAR 1e5
@@ -48,6 +45,7 @@ typedef struct {
     double initial_payload;
     double tank_pressure;
     double tolerance, max_step;
+    int method;              /* erk_method */
     /* inputs */
     double force[EXC_NACT]; /* hydraulic force of each cylinder function ([EXC_SWING] unused) */
     double swing_torque;
@@ -60,7 +58,7 @@ typedef struct {
     double soil_force[3], soil_depth;
     double kinetic, potential;
     double accepted_steps, rejected_steps, evaluations; /* the integrator's, since initialization */
-    dopri5_work work;
+    erk_work work;
 } mechanics;
 
 /* ---- the equations ----------------------------------------------------------------------------- */
@@ -193,9 +191,8 @@ static int equations(const mechanics *m, const double *x, instant *out)
     out->rate[X_PAYLOAD] = m->soil.density * m->soil.width * out->soil.depth
                            * sqrt(tip_velocity[0] * tip_velocity[0] + tip_velocity[1] * tip_velocity[1]
                                   + tip_velocity[2] * tip_velocity[2]) * fill;
-    if (q[EXC_Q_THETA4] > m->dump_angle) {
-        out->rate[X_PAYLOAD] -= payload / m->dump_time;
-    }
+    /* the bucket empties fully from 2 deg past the dump angle on, a continuous onset */
+    out->rate[X_PAYLOAD] -= payload / m->dump_time * fmin(fmax((q[EXC_Q_THETA4] - m->dump_angle) / (2.0 * DEG), 0.0), 1.0);
     out->rate[X_INPUT_WORK] = input_power;
     out->rate[X_FRICTION] = -friction_power;
     out->rate[X_SOIL] = -soil_power;
@@ -312,16 +309,17 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
                                            1000.0, 1e5, 1e5, 1e5, 1e5};
     mechanics *m = data;
     double absolute[N_STATES], relative = fmin(tolerance, m->tolerance);
-    dopri5_settings settings;
+    erk_settings settings;
     int i;
     for (i = 0; i < N_STATES; i++) {
         absolute[i] = scale[i] * relative;
     }
+    settings.method = (erk_method)m->method;
     settings.relative_tolerance = relative;
     settings.absolute_tolerance = absolute;
     settings.max_step = m->max_step;
     settings.max_steps = 200000;
-    if (dopri5_integrate(rates, m, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
+    if (erk_integrate(rates, m, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
         return 1;
     }
     m->accepted_steps = (double)m->work.accepted;
@@ -373,7 +371,7 @@ enum {
     VR_PROFILE_X0, VR_PROFILE_Z0 = VR_PROFILE_X0 + SOIL_PROFILE_POINTS,
     VR_INITIAL_SWING = VR_PROFILE_Z0 + SOIL_PROFILE_POINTS, VR_INITIAL_BOOM, VR_INITIAL_ARM, VR_INITIAL_TELE,
     VR_INITIAL_BUCKET,
-    VR_INITIAL_PAYLOAD, VR_TANK_PRESSURE, VR_TOLERANCE, VR_MAX_STEP,
+    VR_INITIAL_PAYLOAD, VR_TANK_PRESSURE, VR_TOLERANCE, VR_MAX_STEP, VR_METHOD,
     VR_ACCEPTED_STEPS, VR_REJECTED_STEPS, VR_EVALUATIONS,
     VR_COUNT
 };
@@ -556,6 +554,10 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, MASS, tank_pressure, "pressure at which a chamber adds no seal friction"),
     [VR_TOLERANCE] = PARAMETER("solver.relative_tolerance", "1", EXC_MACHINE_MECHANICS_SOLVER_RELATIVE_TOLERANCE, FMU_BETWEEN(1e-14, 1e-2), tolerance, "largest relative tolerance of the integrator"),
     [VR_MAX_STEP] = PARAMETER("solver.max_step", "s", EXC_MACHINE_MECHANICS_SOLVER_MAX_STEP, POSITIVE, max_step, "largest integrator step"),
+    [VR_METHOD] = {"solver.method", "integrator: 0 Bogacki-Shampine 3(2), 1 Dormand-Prince 5(4) (both explicit, "
+                   "with step control)", NULL, FMU_INTEGER, FMU_PARAMETER, FMU_FIXED, FMU_EXACT,
+                   EXC_MACHINE_MECHANICS_SOLVER_METHOD, FMU_BETWEEN(0.0, 1.0), 0.0, offsetof(mechanics, method), NULL,
+                   NULL, NULL},
     [VR_ACCEPTED_STEPS] = COUNTER("solver.accepted_steps", accepted_steps, "integrator steps taken (Co-Simulation)"),
     [VR_REJECTED_STEPS] = COUNTER("solver.rejected_steps", rejected_steps, "integrator steps rejected by the error control"),
     [VR_EVALUATIONS] = COUNTER("solver.evaluations", evaluations, "evaluations of the equations of motion"),
