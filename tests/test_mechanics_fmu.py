@@ -183,7 +183,8 @@ def model_exchange_at(q, qd, payload: float = 0.0) -> Instance:
     return m
 
 
-@pytest.mark.parametrize("depth,rake_deg,speed", [(0.2, 60.0, 0.5), (0.35, 45.0, 0.3), (0.3, 75.0, 1.0)])
+@pytest.mark.parametrize("depth,rake_deg,speed", [(0.2, 60.0, 0.5), (0.35, 45.0, 0.3), (0.3, 75.0, 1.0),
+                                                   *((d, r, 0.4) for d in (0.1, 0.5) for r in (20.0, 35.0, 50.0, 80.0))])
 def test_soil_force_is_the_fundamental_earthmoving_equation(depth, rake_deg, speed):
     """A horizontal drag at constant depth meets the FEE force of an independent calculation (1 %),
     against the motion; the payload grows at the swept-volume rate rho w d v."""

@@ -99,7 +99,7 @@ static double fee_on_plane(const fee_cut *cut, double beta)
 static double least_force_plane(const soil_params *s, double depth, double rake, double *force)
 {
     const double lo = 2.0 * DEG, hi = 88.0 * DEG;
-    const int scan = 16;
+    const int scan = 8;
     double step = (hi - lo) / scan, x[3], f[3], best = INFINITY;
     int i, best_i = 1;
     const fee_cut cut = fee_setup(s, depth, rake);
