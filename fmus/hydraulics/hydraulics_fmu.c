@@ -1,0 +1,572 @@
+/* The Hydraulics FMU: the equations of hydraulics.c behind the framework's model interface
+ * (fmus/common/fmu_model.h): the variable table, parameter checks, and the implicit integrator
+ * (trbdf2.c) with the linear algebra that exploits the Jacobian's structure.
+ *
+ * Integrator (choice measured by bench/hydraulics.py; numbers in README.md): TR-BDF2, L-stable,
+ * with an analytic Jacobian. Its Newton matrix I - d h J is block triangular: the spools are
+ * linear and independent of the pressures (a 2x2 block per section, solved in closed form), the
+ * energies are quadratures (identity), and the 12 stiff states (port pressures, pump pressure and
+ * flow) form one dense block, factored by LU with partial pivoting. The coupling of the pressures
+ * to the spools is left out of the Newton matrix (simplified Newton: it only costs an iteration,
+ * never accuracy). */
+#include <math.h>
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "fmu_model.h"
+#include "hydraulics.h"
+#include "machine_defaults.h"
+#include "trbdf2.h"
+
+#define BAR 1e5
+#define LITRE_PER_MINUTE (1e-3 / 60.0)
+#define TWO_PI (2.0 * 3.14159265358979323846)
+
+/* Values machine.toml has no key for yet [est]; the macros of the keys named here (requested) take
+ * over as soon as the file has them.
+ *   hydraulics.port_relief_bar: secondary relief of each cylinder port, above the main relief so
+ *     that only outside loads open it [est; 20 t class machines: about 380 bar];
+ *   hydraulics.relief_override_bar: a relief valve passes the pump's maximum flow this far above
+ *     its setting [est: pilot-operated valve];
+ *   hydraulics.anti_cavitation_area: make-up check valve of each port, from the tank: it passes
+ *     about 170 L/min at a 0.3 bar drop [est];
+ *   hydraulics.cylinder_leakage: internal leakage across the piston [est: 0.06 L/min at 100 bar];
+ *   hydraulics.swing_motor.leakage: A <-> B leakage of the motor [est: 2 % of its rated flow at
+ *     200 bar];
+ *   hydraulics.pump_leakage: the pump's internal leakage to its case [est: 5 % of the maximum
+ *     flow at the relief pressure]. */
+#ifdef EXC_MACHINE_HYDRAULICS_PORT_RELIEF_BAR
+#define PORT_RELIEF_BAR EXC_MACHINE_HYDRAULICS_PORT_RELIEF_BAR
+#else
+#define PORT_RELIEF_BAR 380.0
+#endif
+#ifdef EXC_MACHINE_HYDRAULICS_RELIEF_OVERRIDE_BAR
+#define RELIEF_OVERRIDE_BAR EXC_MACHINE_HYDRAULICS_RELIEF_OVERRIDE_BAR
+#else
+#define RELIEF_OVERRIDE_BAR 5.0
+#endif
+#ifdef EXC_MACHINE_HYDRAULICS_ANTI_CAVITATION_AREA
+#define ANTI_CAVITATION_AREA EXC_MACHINE_HYDRAULICS_ANTI_CAVITATION_AREA
+#else
+#define ANTI_CAVITATION_AREA 5.0e-4
+#endif
+#ifdef EXC_MACHINE_HYDRAULICS_CYLINDER_LEAKAGE
+#define CYLINDER_LEAKAGE EXC_MACHINE_HYDRAULICS_CYLINDER_LEAKAGE
+#else
+#define CYLINDER_LEAKAGE 1.0e-14
+#endif
+#ifdef EXC_MACHINE_HYDRAULICS_PUMP_LEAKAGE
+#define PUMP_LEAKAGE EXC_MACHINE_HYDRAULICS_PUMP_LEAKAGE
+#else
+#define PUMP_LEAKAGE 1.0e-11
+#endif
+#ifdef EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LEAKAGE
+#define MOTOR_LEAKAGE EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LEAKAGE
+#else
+#define MOTOR_LEAKAGE 3.0e-12
+#endif
+
+/* Typical magnitudes of the states: the importer's error control (nominal) and the integrator's
+ * absolute tolerance (relative tolerance times these). */
+#define NOMINAL_PRESSURE 1e6
+#define NOMINAL_FLOW 1e-3
+#define NOMINAL_SPOOL 1.0
+#define NOMINAL_SPOOL_RATE 10.0
+#define NOMINAL_ENERGY 1e5
+
+typedef struct {
+    hydraulic_parameters parameters;
+    hydraulic_inputs inputs;
+    double x[STATE_COUNT];    /* states */
+    double dxdt[STATE_COUNT]; /* their rates */
+    hydraulic_outputs outputs;
+    trbdf2_work work;
+} hydraulics;
+
+/* ------------------------------------------------------------------------------------------------
+ * The integrator's view of the model
+ */
+
+typedef struct {
+    const hydraulics *model;
+    double t_from; /* inputs held since */
+    double gamma_h;
+    double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT]; /* I - gamma_h J of the stiff block, LU */
+    int pivot[STIFF_STATE_COUNT];
+} integration;
+
+static void rates(void *context, double t, const double *x, double *dxdt)
+{
+    const integration *in = context;
+    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, NULL);
+}
+
+static int factor(void *context, double t, const double *x, double gamma_h)
+{
+    integration *in = context;
+    double dxdt[STATE_COUNT];
+    stiff_jacobian jacobian;
+    int i, j, k;
+    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, &jacobian);
+    in->gamma_h = gamma_h;
+    for (i = 0; i < STIFF_STATE_COUNT; i++) {
+        for (j = 0; j < STIFF_STATE_COUNT; j++) {
+            in->lu[i][j] = (i == j ? 1.0 : 0.0) - gamma_h * jacobian[i][j];
+        }
+    }
+    /* Doolittle LU with partial pivoting, in place. */
+    for (k = 0; k < STIFF_STATE_COUNT; k++) {
+        int best = k;
+        for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
+            if (fabs(in->lu[i][k]) > fabs(in->lu[best][k])) {
+                best = i;
+            }
+        }
+        in->pivot[k] = best;
+        if (!(fabs(in->lu[best][k]) > 0.0) || !isfinite(in->lu[best][k])) {
+            return 1;
+        }
+        if (best != k) {
+            for (j = 0; j < STIFF_STATE_COUNT; j++) {
+                const double swap = in->lu[k][j];
+                in->lu[k][j] = in->lu[best][j];
+                in->lu[best][j] = swap;
+            }
+        }
+        for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
+            const double multiplier = in->lu[i][k] /= in->lu[k][k];
+            for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
+                in->lu[i][j] -= multiplier * in->lu[k][j];
+            }
+        }
+    }
+    return 0;
+}
+
+static void solve(void *context, double *x)
+{
+    const integration *in = context;
+    const hydraulic_parameters *p = &in->model->parameters;
+    const double omega = p->spool_frequency, gh = in->gamma_h;
+    int i, j, s;
+    /* Stiff block: forward and back substitution. */
+    for (i = 0; i < STIFF_STATE_COUNT; i++) {
+        const int row = in->pivot[i];
+        if (row != i) {
+            const double swap = x[i];
+            x[i] = x[row];
+            x[row] = swap;
+        }
+    }
+    for (i = 1; i < STIFF_STATE_COUNT; i++) {
+        for (j = 0; j < i; j++) {
+            x[i] -= in->lu[i][j] * x[j];
+        }
+    }
+    for (i = STIFF_STATE_COUNT - 1; i >= 0; i--) {
+        for (j = i + 1; j < STIFF_STATE_COUNT; j++) {
+            x[i] -= in->lu[i][j] * x[j];
+        }
+        x[i] /= in->lu[i][i];
+    }
+    /* Spools: [1, -gh; gh w^2, 1 + 2 zeta w gh] per section, by Cramer's rule. */
+    for (s = 0; s < SECTION_COUNT; s++) {
+        const double a = x[X_SPOOL + s], b = x[X_SPOOL_RATE + s];
+        const double damped = 1.0 + 2.0 * p->spool_damping * omega * gh;
+        const double determinant = damped + gh * gh * omega * omega;
+        x[X_SPOOL + s] = (damped * a + gh * b) / determinant;
+        x[X_SPOOL_RATE + s] = (b - gh * omega * omega * a) / determinant;
+    }
+    /* Energies: quadratures, identity. */
+}
+
+static const trbdf2_system hydraulic_system = {rates, factor, solve};
+
+/* ------------------------------------------------------------------------------------------------
+ * Callbacks
+ */
+
+static void evaluate(void *data, double time)
+{
+    hydraulics *m = data;
+    (void)time;
+    hydraulic_rates(&m->parameters, &m->inputs, 0.0, m->x, m->dxdt, &m->outputs, NULL);
+}
+
+static double initialize(void *data, double start_time)
+{
+    hydraulics *m = data;
+    memset(&m->work, 0, sizeof m->work);
+    evaluate(m, start_time);
+    return FMU_NO_TIME_EVENT;
+}
+
+static int advance(void *data, double t_from, double t_to, double tolerance, char *why, size_t why_size)
+{
+    hydraulics *m = data;
+    double absolute[STATE_COUNT];
+    integration in;
+    trbdf2_settings settings;
+    int i;
+    for (i = 0; i < STATE_COUNT; i++) {
+        absolute[i] = tolerance * (i < X_PUMP_FLOW        ? NOMINAL_PRESSURE
+                                   : i == X_PUMP_FLOW     ? NOMINAL_FLOW
+                                   : i < X_SPOOL_RATE     ? NOMINAL_SPOOL
+                                   : i < X_PUMP_ENERGY    ? NOMINAL_SPOOL_RATE
+                                                          : 0.0); /* energies: quadratures */
+    }
+    in.model = m;
+    in.t_from = t_from;
+    settings.relative_tolerance = tolerance;
+    settings.absolute_tolerance = absolute;
+    settings.max_step = INFINITY;
+    settings.max_steps = 100000;
+    return trbdf2_integrate(&hydraulic_system, &in, STATE_COUNT, m->x, t_from, t_to, &settings, &m->work, why,
+                            why_size);
+}
+
+static int refuse(char *why, size_t why_size, const char *format, ...)
+{
+    va_list arguments;
+    va_start(arguments, format);
+    vsnprintf(why, why_size, format, arguments);
+    va_end(arguments);
+    return 1;
+}
+
+static const char *const section_names[SECTION_COUNT] = {"swing", "boom", "arm", "tele", "bucket"};
+
+/* What the variables' ranges cannot say (each variable's own range is checked by the framework). */
+static int validate(const void *data, char *why, size_t why_size)
+{
+    const hydraulics *m = data;
+    const hydraulic_parameters *p = &m->parameters;
+    int c;
+    for (c = 0; c < CYLINDER_COUNT; c++) {
+        const cylinder_parameters *cyl = &p->cylinder[c];
+        const char *name = section_names[CYLINDER_SECTION(c)];
+        if (!(cyl->rod < cyl->bore)) {
+            return refuse(why, why_size, "%s.rod = %g m must be smaller than %s.bore = %g m", name, cyl->rod, name,
+                          cyl->bore);
+        }
+    }
+    if (!(p->relief_pressure > p->tank_pressure + p->ls_margin)) {
+        return refuse(why, why_size,
+                      "pump.relief_pressure = %g Pa must exceed tank.pressure + pump.ls_margin = %g Pa",
+                      p->relief_pressure, p->tank_pressure + p->ls_margin);
+    }
+    if (!(p->port_relief_pressure > p->tank_pressure)) {
+        return refuse(why, why_size, "valves.port_relief_pressure = %g Pa must exceed tank.pressure = %g Pa",
+                      p->port_relief_pressure, p->tank_pressure);
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------------------------------------
+ * Variables. Value reference = position: the circuit-wide variables, then those of each valve
+ * section (contract order swing, boom, arm, tele, bucket), then those of each cylinder.
+ */
+enum {
+    VR_TANK_PRESSURE,
+    VR_DENSITY,
+    VR_BULK_MODULUS,
+    VR_PUMP_MAX_FLOW,
+    VR_RELIEF_PRESSURE,
+    VR_LS_MARGIN,
+    VR_PUMP_TIME_CONSTANT,
+    VR_PUMP_LINE_VOLUME,
+    VR_PUMP_LEAKAGE,
+    VR_DISCHARGE_COEFFICIENT,
+    VR_LAMINAR_TRANSITION,
+    VR_METER_OUT_AREA_RATIO,
+    VR_SPOOL_FREQUENCY,
+    VR_SPOOL_DAMPING,
+    VR_SPOOL_OVERLAP,
+    VR_PORT_RELIEF_PRESSURE,
+    VR_RELIEF_OVERRIDE,
+    VR_ANTI_CAVITATION_AREA,
+    VR_MOTOR_DISPLACEMENT,
+    VR_GEAR_RATIO,
+    VR_CROSS_RELIEF_PRESSURE,
+    VR_MOTOR_LINE_VOLUME,
+    VR_MOTOR_LEAKAGE,
+    VR_SWING_ANGLE,
+    VR_SWING_SPEED,
+    VR_SWING_TORQUE,
+    VR_PUMP_PRESSURE,
+    VR_DER_PUMP_PRESSURE,
+    VR_PUMP_FLOW,
+    VR_DER_PUMP_FLOW,
+    VR_PUMP_POWER,
+    VR_PUMP_ENERGY,
+    VR_DER_PUMP_ENERGY,
+    VR_LS_PRESSURE,
+    VR_THROTTLING_POWER,
+    VR_THROTTLING_ENERGY,
+    VR_DER_THROTTLING_ENERGY,
+    CIRCUIT_VARIABLE_COUNT
+};
+enum {
+    SECTION_COMMAND,
+    SECTION_METERING_AREA,
+    SECTION_SPOOL,
+    SECTION_DER_SPOOL,
+    SECTION_SPOOL_RATE,
+    SECTION_DER_SPOOL_RATE,
+    SECTION_FLOW,
+    SECTION_PA,
+    SECTION_DER_PA,
+    SECTION_PB,
+    SECTION_DER_PB,
+    SECTION_VARIABLE_COUNT
+};
+enum {
+    CYLINDER_LENGTH,
+    CYLINDER_VELOCITY,
+    CYLINDER_COUNT_IN_PARALLEL,
+    CYLINDER_BORE,
+    CYLINDER_ROD,
+    CYLINDER_MIN_LENGTH,
+    CYLINDER_STROKE,
+    CYLINDER_DEAD_VOLUME,
+    CYLINDER_LEAKAGE_COEFFICIENT,
+    CYLINDER_FORCE,
+    CYLINDER_VARIABLE_COUNT
+};
+#define VR_SECTION(s, variable) (CIRCUIT_VARIABLE_COUNT + (s)*SECTION_VARIABLE_COUNT + (variable))
+#define VR_CYLINDER(c, variable)                                                                    \
+    (CIRCUIT_VARIABLE_COUNT + SECTION_COUNT * SECTION_VARIABLE_COUNT + (c)*CYLINDER_VARIABLE_COUNT + (variable))
+#define VARIABLE_COUNT VR_CYLINDER(CYLINDER_COUNT, 0)
+
+/* The states the outputs are computed from (they depend on no input: no direct feedthrough). */
+#define PORT_PRESSURES(s) VR_SECTION(s, SECTION_PA), VR_SECTION(s, SECTION_PB)
+#define ALL_PORT_PRESSURES                                                                          \
+    PORT_PRESSURES(SECTION_SWING), PORT_PRESSURES(SECTION_BOOM), PORT_PRESSURES(SECTION_ARM),       \
+        PORT_PRESSURES(SECTION_TELE), PORT_PRESSURES(SECTION_BUCKET)
+#define ALL_SPOOLS                                                                                  \
+    VR_SECTION(SECTION_SWING, SECTION_SPOOL), VR_SECTION(SECTION_BOOM, SECTION_SPOOL),             \
+        VR_SECTION(SECTION_ARM, SECTION_SPOOL), VR_SECTION(SECTION_TELE, SECTION_SPOOL),           \
+        VR_SECTION(SECTION_BUCKET, SECTION_SPOOL)
+
+#define P_OFFSET(member) offsetof(hydraulics, parameters.member)
+#define PARAMETER(name_, description_, unit_, start_, range_, member)                              \
+    {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
+     .causality = FMU_PARAMETER, .variability = FMU_FIXED, .initial = FMU_EXACT, .start = (start_), \
+     .range = range_, .offset = P_OFFSET(member)}
+#define INPUT(name_, description_, unit_, start_, range_, member)                                  \
+    {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
+     .causality = FMU_INPUT, .variability = FMU_CONTINUOUS, .start = (start_), .range = range_,    \
+     .offset = offsetof(hydraulics, inputs.member)}
+/* A state (an output or a local, with its start value) and its derivative right after it.
+ * A state output depends on nothing but itself (SELF). */
+#define STATE(name_, description_, unit_, causality_, start_, nominal_, index, vr, depends, derivative_unit) \
+    [vr] = {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,           \
+            .causality = causality_, .variability = FMU_CONTINUOUS, .initial = FMU_EXACT,          \
+            .start = (start_), .nominal = (nominal_), .offset = offsetof(hydraulics, x[index]),    \
+            .depends_on = depends},                                                                \
+    [(vr) + 1] = {.name = "der(" name_ ")", .description = "rate of " name_, .unit = derivative_unit, \
+                  .type = FMU_REAL, .causality = FMU_LOCAL, .variability = FMU_CONTINUOUS,         \
+                  .initial = FMU_CALCULATED, .offset = offsetof(hydraulics, dxdt[index]),          \
+                  .derivative_of = FMU_DERIVATIVE_OF(vr)}
+#define SELF(vr) FMU_DEPENDS_ON(vr)
+#define OUTPUT(name_, description_, unit_, member, depends)                                        \
+    {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
+     .causality = FMU_OUTPUT, .variability = FMU_CONTINUOUS, .initial = FMU_CALCULATED,            \
+     .offset = offsetof(hydraulics, outputs.member), .depends_on = depends}
+
+#define TANK_PRESSURE (EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR)
+
+/* One valve section's entries. NAME: the machine.toml [hydraulics.sections] key in capitals. */
+#define SECTION_STATE(s, label, suffix, description, unit, causality, start, nominal, index, variable, \
+                      depends, derivative_unit)                                                    \
+    STATE(label suffix, description, unit, causality, start, nominal, index, VR_SECTION(s, variable), \
+          depends, derivative_unit)
+#define SECTION_VARIABLES(s, label, NAME, pA_description, pB_description)                          \
+    [VR_SECTION(s, SECTION_COMMAND)] =                                                             \
+        INPUT(label ".command", "valve command (controller); + opens P->A, B->T", "1", 0.0,       \
+              FMU_BETWEEN(-1.0, 1.0), command[s]),                                                 \
+    [VR_SECTION(s, SECTION_METERING_AREA)] =                                                       \
+        PARAMETER(label ".metering_area",                                                          \
+                  "meter-in edge area at full stroke; rated flow = Cd A sqrt(2 ls_margin / rho) "  \
+                  "(machine: hydraulics.sections." label ")",                                      \
+                  "m2", EXC_MACHINE_HYDRAULICS_SECTIONS_##NAME##_METERING_AREA, FMU_AT_LEAST(0.0), \
+                  metering_area[s]),                                                               \
+    SECTION_STATE(s, label, ".spool", "spool position, 1 = full stroke towards P->A", "1", FMU_OUTPUT, \
+                  0.0, NOMINAL_SPOOL, X_SPOOL + (s), SECTION_SPOOL, SELF(VR_SECTION(s, SECTION_SPOOL)), \
+                  "1/s"),                                                                          \
+    SECTION_STATE(s, label, ".spool_rate", "spool velocity", "1/s", FMU_LOCAL, 0.0, NOMINAL_SPOOL_RATE, \
+                  X_SPOOL_RATE + (s), SECTION_SPOOL_RATE, NULL, "1/s2"),                           \
+    [VR_SECTION(s, SECTION_FLOW)] =                                                                \
+        OUTPUT(label ".flow", "flow from the pump through the section's meter-in edge", "m3/s",   \
+               section_flow[s], FMU_DEPENDS_ON(VR_PUMP_PRESSURE, ALL_PORT_PRESSURES, ALL_SPOOLS)), \
+    SECTION_STATE(s, label, ".pA", pA_description, "Pa", FMU_OUTPUT, TANK_PRESSURE, NOMINAL_PRESSURE, \
+                  X_CHAMBER + CHAMBER(s, SIDE_A), SECTION_PA, SELF(VR_SECTION(s, SECTION_PA)), "Pa/s"), \
+    SECTION_STATE(s, label, ".pB", pB_description, "Pa", FMU_OUTPUT, TANK_PRESSURE, NOMINAL_PRESSURE, \
+                  X_CHAMBER + CHAMBER(s, SIDE_B), SECTION_PB, SELF(VR_SECTION(s, SECTION_PB)), "Pa/s")
+
+/* One cylinder's entries. NAME: the machine.toml [cylinders] key in capitals. */
+#define C_PARAMETER(c, variable, name_, description_, unit_, start_, range_, member)               \
+    [VR_CYLINDER(c, variable)] = PARAMETER(name_, description_, unit_, start_, range_, cylinder[c].member)
+#define CYLINDER_VARIABLES(c, label, NAME)                                                           \
+    [VR_CYLINDER(c, CYLINDER_LENGTH)] =                                                             \
+        INPUT(label ".length", "pin-to-pin cylinder length (mechanics)", "m",                       \
+              EXC_MACHINE_CYLINDERS_##NAME##_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_##NAME##_STROKE, NULL, \
+              length[c]),                                                                           \
+    [VR_CYLINDER(c, CYLINDER_VELOCITY)] =                                                           \
+        INPUT(label ".velocity", "rate of the cylinder length, + extending (mechanics)", "m/s", 0.0, NULL, \
+              velocity[c]),                                                                         \
+    [VR_CYLINDER(c, CYLINDER_COUNT_IN_PARALLEL)] =                                                  \
+        {.name = label ".count", .description = "cylinders in parallel on the section", .unit = NULL, \
+         .type = FMU_INTEGER, .causality = FMU_PARAMETER, .variability = FMU_FIXED,               \
+         .initial = FMU_EXACT, .start = EXC_MACHINE_CYLINDERS_##NAME##_COUNT,                       \
+         .range = FMU_AT_LEAST(1.0), .offset = P_OFFSET(cylinder[c].count)},                        \
+    C_PARAMETER(c, CYLINDER_BORE, label ".bore", "piston diameter", "m",                            \
+                EXC_MACHINE_CYLINDERS_##NAME##_BORE, FMU_ABOVE(0.0), bore),                         \
+    C_PARAMETER(c, CYLINDER_ROD, label ".rod", "rod diameter (less than the bore)", "m",            \
+                EXC_MACHINE_CYLINDERS_##NAME##_ROD, FMU_AT_LEAST(0.0), rod),                        \
+    C_PARAMETER(c, CYLINDER_MIN_LENGTH, label ".min_length",                                        \
+                "pin-to-pin length fully retracted: stroke position = length - min_length", "m",   \
+                EXC_MACHINE_CYLINDERS_##NAME##_LMIN, FMU_ABOVE(0.0), min_length),                   \
+    C_PARAMETER(c, CYLINDER_STROKE, label ".stroke", "stroke", "m", EXC_MACHINE_CYLINDERS_##NAME##_STROKE, \
+                FMU_ABOVE(0.0), stroke),                                                            \
+    C_PARAMETER(c, CYLINDER_DEAD_VOLUME, label ".dead_volume",                                      \
+                "oil volume of each chamber at its end of stroke, per cylinder (hoses included)", "m3", \
+                EXC_MACHINE_CYLINDERS_##NAME##_DEAD_VOLUME_PER_SIDE, FMU_ABOVE(0.0), dead_volume),  \
+    C_PARAMETER(c, CYLINDER_LEAKAGE_COEFFICIENT, label ".leakage",                                  \
+                "internal leakage across the piston per cylinder, flow per pressure difference",   \
+                "m3/(s.Pa)", CYLINDER_LEAKAGE, FMU_AT_LEAST(0.0), leakage),                         \
+    [VR_CYLINDER(c, CYLINDER_FORCE)] = OUTPUT(                                                      \
+        label ".force",                                                                              \
+        "pressure force of all cylinders of the section, count * ((pA - tank) A_cap - (pB - tank) A_rod), " \
+        "+ pushes out",                                                                             \
+        "N", force[c], FMU_DEPENDS_ON(VR_SECTION(CYLINDER_SECTION(c), SECTION_PA),                 \
+                                      VR_SECTION(CYLINDER_SECTION(c), SECTION_PB)))
+
+#define CAP_SIDE "cap-side pressure (absolute)"
+#define ROD_SIDE "rod-side pressure (absolute)"
+
+static const fmu_variable variables[VARIABLE_COUNT] = {
+    [VR_TANK_PRESSURE] = PARAMETER("tank.pressure", "tank pressure, absolute (vented tank: also the ambient)",
+                                   "Pa", TANK_PRESSURE, FMU_ABOVE(0.0), tank_pressure),
+    [VR_DENSITY] = PARAMETER("oil.density", "oil density", "kg/m3", EXC_MACHINE_HYDRAULICS_OIL_DENSITY,
+                             FMU_ABOVE(0.0), density),
+    [VR_BULK_MODULUS] = PARAMETER("oil.bulk_modulus", "effective bulk modulus, hoses included", "Pa",
+                                  EXC_MACHINE_HYDRAULICS_BULK_MODULUS, FMU_ABOVE(0.0), bulk_modulus),
+    [VR_PUMP_MAX_FLOW] = PARAMETER("pump.max_flow", "maximum pump flow", "m3/s",
+                                   EXC_MACHINE_HYDRAULICS_PUMP_MAX_FLOW_LMIN * LITRE_PER_MINUTE, FMU_ABOVE(0.0),
+                                   pump_max_flow),
+    [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure",
+                                     "main relief setting, absolute; the pump regulator's pressure cut-off",
+                                     "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, FMU_ABOVE(0.0),
+                                     relief_pressure),
+    [VR_LS_MARGIN] = PARAMETER("pump.ls_margin", "pump pressure above the highest load pressure (LS margin)",
+                               "Pa", EXC_MACHINE_HYDRAULICS_LS_MARGIN_BAR * BAR, FMU_ABOVE(0.0), ls_margin),
+    [VR_PUMP_TIME_CONSTANT] = PARAMETER("pump.displacement_time_constant",
+                                        "time constant of the displacement controller (swashplate)", "s",
+                                        EXC_MACHINE_HYDRAULICS_PUMP_DISPLACEMENT_TIME_CONSTANT, FMU_ABOVE(0.0),
+                                        pump_time_constant),
+    [VR_PUMP_LINE_VOLUME] = PARAMETER("pump.line_volume", "oil volume between pump and valve sections", "m3",
+                                      EXC_MACHINE_HYDRAULICS_PUMP_LINE_VOLUME, FMU_ABOVE(0.0), pump_line_volume),
+    [VR_PUMP_LEAKAGE] = PARAMETER("pump.leakage", "pump's internal leakage to its case per pump pressure above tank",
+                                  "m3/(s.Pa)", PUMP_LEAKAGE, FMU_AT_LEAST(0.0), pump_leakage),
+    [VR_DISCHARGE_COEFFICIENT] = PARAMETER("valves.discharge_coefficient", "discharge coefficient of every orifice",
+                                           "1", EXC_MACHINE_HYDRAULICS_DISCHARGE_COEFFICIENT, FMU_ABOVE(0.0),
+                                           discharge_coefficient),
+    [VR_LAMINAR_TRANSITION] = PARAMETER("valves.laminar_transition",
+                                        "pressure drop below which the orifice law turns laminar (linear); "
+                                        "also the rounding of the relief valves' opening",
+                                        "Pa", EXC_MACHINE_HYDRAULICS_LAMINAR_TRANSITION_BAR * BAR, FMU_ABOVE(0.0),
+                                        laminar_transition),
+    [VR_METER_OUT_AREA_RATIO] = PARAMETER("valves.meter_out_area_ratio", "meter-out edge area / meter-in edge area",
+                                          "1", EXC_MACHINE_HYDRAULICS_METER_OUT_AREA_RATIO, FMU_AT_LEAST(0.0),
+                                          meter_out_area_ratio),
+    [VR_SPOOL_FREQUENCY] = PARAMETER("valves.spool_natural_frequency",
+                                     "natural (angular) frequency of the spool's second-order response", "rad/s",
+                                     TWO_PI * EXC_MACHINE_HYDRAULICS_SPOOL_NATURAL_FREQUENCY_HZ, FMU_ABOVE(0.0),
+                                     spool_frequency),
+    [VR_SPOOL_DAMPING] = PARAMETER("valves.spool_damping", "damping ratio of the spool's second-order response",
+                                   "1", EXC_MACHINE_HYDRAULICS_SPOOL_DAMPING, FMU_ABOVE(0.0), spool_damping),
+    [VR_SPOOL_OVERLAP] = PARAMETER("valves.spool_overlap",
+                                   "fraction of the spool stroke that opens no metering edge (dead band)", "1",
+                                   EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                   spool_overlap),
+    [VR_PORT_RELIEF_PRESSURE] = PARAMETER("valves.port_relief_pressure",
+                                          "setting of each cylinder port's relief to tank, absolute", "Pa",
+                                          PORT_RELIEF_BAR * BAR, FMU_ABOVE(0.0), port_relief_pressure),
+    [VR_RELIEF_OVERRIDE] = PARAMETER("valves.relief_override",
+                                     "a relief valve passes the maximum pump flow this far above its setting",
+                                     "Pa", RELIEF_OVERRIDE_BAR * BAR, FMU_ABOVE(0.0), relief_override),
+    [VR_ANTI_CAVITATION_AREA] = PARAMETER("valves.anti_cavitation_area",
+                                          "flow area of each port's make-up check valve from the tank", "m2",
+                                          ANTI_CAVITATION_AREA, FMU_AT_LEAST(0.0), anti_cavitation_area),
+    [VR_MOTOR_DISPLACEMENT] = PARAMETER("swing.motor_displacement",
+                                        "swing motor displacement per radian of its shaft (machine: per revolution)",
+                                        "m3/rad", EXC_MACHINE_HYDRAULICS_SWING_MOTOR_DISPLACEMENT / TWO_PI,
+                                        FMU_ABOVE(0.0), motor_displacement),
+    [VR_GEAR_RATIO] = PARAMETER("swing.gear_ratio", "motor turns per turn of the upper frame", "1",
+                                EXC_MACHINE_HYDRAULICS_SWING_MOTOR_GEAR_RATIO, FMU_ABOVE(0.0), gear_ratio),
+    [VR_CROSS_RELIEF_PRESSURE] = PARAMETER("swing.cross_relief_pressure",
+                                           "setting of the motor's cross-port reliefs (pressure difference)", "Pa",
+                                           EXC_MACHINE_HYDRAULICS_SWING_MOTOR_CROSS_RELIEF_BAR * BAR, FMU_ABOVE(0.0),
+                                           cross_relief_pressure),
+    [VR_MOTOR_LINE_VOLUME] = PARAMETER("swing.line_volume", "oil volume of each motor line", "m3",
+                                       EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LINE_VOLUME, FMU_ABOVE(0.0),
+                                       motor_line_volume),
+    [VR_MOTOR_LEAKAGE] = PARAMETER("swing.motor_leakage", "motor leakage A <-> B per pressure difference",
+                                   "m3/(s.Pa)", MOTOR_LEAKAGE, FMU_AT_LEAST(0.0), motor_leakage),
+    [VR_SWING_ANGLE] = INPUT("swing.angle", "upper-frame angle (mechanics); the circuit does not depend on it",
+                             "rad", 0.0, NULL, swing_angle),
+    [VR_SWING_SPEED] = INPUT("swing.speed", "upper-frame angular speed (mechanics); the motor turns gear_ratio "
+                             "times faster",
+                             "rad/s", 0.0, NULL, swing_speed),
+    [VR_SWING_TORQUE] = OUTPUT("swing.torque", "torque of the swing motor on the upper frame, "
+                               "gear_ratio * motor_displacement * (pA - pB)",
+                               "N.m", torque, FMU_DEPENDS_ON(PORT_PRESSURES(SECTION_SWING))),
+    STATE("pump.pressure", "pump pressure, absolute", "Pa", FMU_OUTPUT,
+          TANK_PRESSURE + EXC_MACHINE_HYDRAULICS_LS_MARGIN_BAR * BAR, NOMINAL_PRESSURE, X_PUMP_PRESSURE,
+          VR_PUMP_PRESSURE, SELF(VR_PUMP_PRESSURE), "Pa/s"),
+    STATE("pump.flow", "pump flow (swashplate)", "m3/s", FMU_OUTPUT, 0.0, NOMINAL_FLOW, X_PUMP_FLOW, VR_PUMP_FLOW,
+          SELF(VR_PUMP_FLOW), "m3/s2"),
+    [VR_PUMP_POWER] = OUTPUT("pump.power", "hydraulic power drawn from the pump, (pump - tank pressure) * flow",
+                             "W", pump_power, FMU_DEPENDS_ON(VR_PUMP_PRESSURE, VR_PUMP_FLOW)),
+    STATE("pump.energy", "energy drawn from the pump since the start (integral of pump.power)", "J", FMU_OUTPUT,
+          0.0, NOMINAL_ENERGY, X_PUMP_ENERGY, VR_PUMP_ENERGY, SELF(VR_PUMP_ENERGY), "W"),
+    [VR_LS_PRESSURE] = OUTPUT("pump.ls_pressure", "load-sensing signal: the highest load pressure, absolute", "Pa",
+                              ls_pressure, FMU_DEPENDS_ON(ALL_PORT_PRESSURES, ALL_SPOOLS)),
+    [VR_THROTTLING_POWER] = OUTPUT("throttling.power",
+                                   "heat of every restriction: metering edges and compensators, meter-out "
+                                   "edges, relief, make-up and leakage flows (pressure drop * flow)",
+                                   "W", throttling_power,
+                                   FMU_DEPENDS_ON(VR_PUMP_PRESSURE, ALL_PORT_PRESSURES, ALL_SPOOLS)),
+    STATE("throttling.energy", "energy lost in throttling since the start (integral of throttling.power)", "J",
+          FMU_OUTPUT, 0.0, NOMINAL_ENERGY, X_THROTTLING_ENERGY, VR_THROTTLING_ENERGY, SELF(VR_THROTTLING_ENERGY),
+          "W"),
+    SECTION_VARIABLES(SECTION_SWING, "swing", SWING, "motor port A pressure (turns the frame positive), absolute",
+                      "motor port B pressure, absolute"),
+    SECTION_VARIABLES(SECTION_BOOM, "boom", BOOM, CAP_SIDE, ROD_SIDE),
+    SECTION_VARIABLES(SECTION_ARM, "arm", ARM, CAP_SIDE, ROD_SIDE),
+    SECTION_VARIABLES(SECTION_TELE, "tele", TELE, CAP_SIDE, ROD_SIDE),
+    SECTION_VARIABLES(SECTION_BUCKET, "bucket", BUCKET, CAP_SIDE, ROD_SIDE),
+    CYLINDER_VARIABLES(0, "boom", BOOM),
+    CYLINDER_VARIABLES(1, "arm", ARM),
+    CYLINDER_VARIABLES(2, "tele", TELE),
+    CYLINDER_VARIABLES(3, "bucket", BUCKET),
+};
+
+const fmu_model fmu_model_definition = {
+    .identifier = "Hydraulics",
+    .description = "Excavator hydraulics: LUDV valve sections, load-sensing pump, cylinders and swing motor",
+    .version = "1.0",
+    .variables = variables,
+    .variable_count = VARIABLE_COUNT,
+    .data_size = sizeof(hydraulics),
+    .data_version = 1,
+    .default_experiment = {.start_time = 0.0, .stop_time = 35.0, .tolerance = 1e-4,
+                           .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
+    .validate = validate,
+    .initialize = initialize,
+    .evaluate = evaluate,
+    .advance = advance,
+};
