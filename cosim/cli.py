@@ -16,7 +16,12 @@ def main(argv: list[str] | None = None) -> int:
     commands = parser.add_subparsers(dest="command", required=True)
     plan = commands.add_parser("plan", help="plan a scenario from kinematics alone: plan.csv and figures")
     plan.add_argument("scenario", type=Path, help="scenario file (TOML)")
-    plan.add_argument("--out", type=Path, help="output directory (default results/<scenario name>/)")
+    plan.add_argument("--out", type=Path, help="output directory (default results/<scenario name>-plan/)")
+    run = commands.add_parser("run", help="co-simulate a scenario: timeseries.csv, summary.json and figures")
+    run.add_argument("scenario", type=Path, help="scenario file (TOML)")
+    run.add_argument("--out", type=Path, help="output directory (default results/<scenario name>/)")
+    run.add_argument("--set", dest="assignments", action="append", default=[], metavar="NAME=VALUE",
+                     help="override an FMU parameter, e.g. --set controller.boom.ap=8 (repeatable)")
     commands.add_parser("build", help="configure and build the C code (kinematics library, FMUs)")
     commands.add_parser("validate", help="FMPy's validation of every FMU in build/fmus; non-zero exit on a problem")
     args = parser.parse_args(argv)
@@ -25,13 +30,18 @@ def main(argv: list[str] | None = None) -> int:
             return _plan(args.scenario, args.out)
         if args.command == "validate":
             return _validate()
+        if args.command == "run":
+            return _run(args.scenario, args.out, args.assignments)
         return _build()
     except InputError as error:
         print(f"excavator: error: {error}", file=sys.stderr)
         return 2
-    except FileNotFoundError as error:
+    except (FileNotFoundError, ValueError) as error:
         print(f"excavator: error: {error}", file=sys.stderr)
         return 2
+    except RuntimeError as error:  # an FMU refused a call: CoSimulationError names it, the time and its log
+        print(f"excavator: error: {error}", file=sys.stderr)
+        return 1
 
 
 def _plan(scenario_file: Path, out: Path | None) -> int:
@@ -44,7 +54,7 @@ def _plan(scenario_file: Path, out: Path | None) -> int:
     scenario = load_scenario(scenario_file)
     kin = default()
     plan = planning.plan_scenario(scenario, kin)
-    target = out or ROOT / "results" / scenario.name
+    target = out or ROOT / "results" / f"{scenario.name}-plan"
     columns = plan.columns()
     with output_directory(target) as staging:
         write_csv(staging / "plan.csv", columns)
@@ -76,6 +86,19 @@ def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
         print(f"  {actuator:<10}{lo[i] * scale:>9.1f} {unit:<3}{hi[i] * scale:>8.1f} {unit:<3}"
               f"{plan.stroke_margin[i] * 100:>20.1f} %")
     print(f"  wrote {target}/plan.csv, plan.json, figures/")
+
+
+def _run(scenario_file: Path, out: Path | None, assignments: list[str]) -> int:
+    from .run import run_scenario
+
+    target, report = run_scenario(scenario_file, out, assignments, ROOT)
+    error = report["tip_error_mm"]
+    print(f"{report['name']}: {report['wall_time_s']:.2f} s wall time, {report['real_time_factor']:.1f} x real time")
+    print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}")
+    print(f"  pump energy {report['pump_energy_kJ']:.1f} kJ, peak pump pressure {report['peak_pressure_bar']['pump']:.0f} bar, "
+          f"payload {report['payload_max_kg']:.0f} kg, interface mismatch {report['interface_energy_mismatch_J']:.2f} J")
+    print(f"  wrote {target}/timeseries.csv, summary.json, figures/")
+    return 0
 
 
 def _validate() -> int:

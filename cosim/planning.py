@@ -20,7 +20,7 @@ from scipy.interpolate import CubicSpline
 from .kinematics import Kinematics, KinematicsError
 from .kinematics import default as default_kinematics
 from .machine import ACTUATORS, JOINTS, load_machine
-from .scenario import PlanSpec, Scenario
+from .scenario import KeyPoint, PlanSpec, Scenario
 from .schema import InputError
 from .twin import Twin
 
@@ -39,8 +39,17 @@ class Plan:
     joint_rates: NDArray[np.float64]
     actuators: NDArray[np.float64]  # (n, 5) swing angle in rad, cylinder lengths in m
     actuator_rates: NDArray[np.float64]
-    keypoint_times: NDArray[np.float64]
+    keypoint_times: NDArray[np.float64]  # the boundaries of the phases (key points)
     stroke_margin: NDArray[np.float64]  # (5,) smallest distance of each actuator from its ends, fraction of range
+    phase_names: tuple[str, ...] = ()
+    phase_tracked: tuple[bool, ...] = ()  # whether the tip error KPIs count the phase
+
+    def tracked(self, time: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which of these times lie in a tracked phase (a boundary belongs to the phase it ends)."""
+        if not self.phase_tracked:
+            return np.ones(len(time), dtype=bool)
+        phase = np.clip(np.searchsorted(self.keypoint_times, time, side="left") - 1, 0, len(self.phase_tracked) - 1)
+        return np.asarray(self.phase_tracked)[phase]
 
     def columns(self) -> dict[str, NDArray[np.float64]]:
         """Named columns (SI units, see column_units) as written to plan.csv."""
@@ -90,7 +99,10 @@ def sample_times(start: float, end: float, period: float) -> NDArray[np.float64]
 
 
 def plan_scenario(scenario: Scenario, kinematics: Kinematics | None = None) -> Plan:
-    return plan_path(scenario.plan, str(scenario.path), kinematics or default_kinematics())
+    kin = kinematics or default_kinematics()
+    if scenario.plan.phases:
+        return plan_phases(scenario.plan, str(scenario.path), kin)
+    return plan_path(scenario.plan, str(scenario.path), kin)
 
 
 def plan_path(spec: PlanSpec, source: str, kin: Kinematics) -> Plan:
@@ -125,9 +137,77 @@ def plan_path(spec: PlanSpec, source: str, kin: Kinematics) -> Plan:
                          f"at t = {time[i]:.3f} s, on the way from key point {k} to key point {k + 1}: {_reason(error)}") from None
     joint_rates = _joint_rates(kin, joints, tip_rate)
     actuator_rates = kin.cylinder_derivatives(joints) * joint_rates
+    return Plan(time, tip, tip_rate, joints, joint_rates, actuators, actuator_rates, times, _margin(kin, actuators),
+                tuple(f"line {k + 1}" for k in range(len(times) - 1)), tuple(True for _ in range(len(times) - 1)))
+
+
+def _margin(kin: Kinematics, actuators: NDArray[np.float64]) -> NDArray[np.float64]:
     lo, hi = kin.actuator_limits()
-    margin = np.minimum(actuators - lo, hi - actuators).min(axis=0) / (hi - lo)
-    return Plan(time, tip, tip_rate, joints, joint_rates, actuators, actuator_rates, times, margin)
+    return np.minimum(actuators - lo, hi - actuators).min(axis=0) / (hi - lo)
+
+
+def plan_phases(spec: PlanSpec, source: str, kin: Kinematics) -> Plan:
+    """A start pose, then phases one after the other: actuator-space moves (listed actuators, or the
+    pose of a tip and pitch, reached with the time law, the others held) and straight tip lines."""
+    a3 = _arm_length(spec, source, kin)
+    where = "plan.start"
+    try:
+        joints = kin.inverse(*spec.start_tip, spec.start_pitch, a3)
+        actuators = kin.joints_to_cylinders(joints)
+    except KinematicsError as error:
+        raise InputError(source, where, f"the start pose is not reachable: {_reason(error)}") from None
+    pieces, boundaries, t0 = [], [0.0], 0.0
+    for index, phase in enumerate(spec.phases):
+        where = f"plan.phases[{index}]"
+        piece = (_actuator_move if phase.move == "actuators" else _line_move)(spec, source, kin, phase, where, actuators)
+        piece = {key: (value + t0 if key == "time" else value) for key, value in piece.items()}
+        pieces.append(piece if index == 0 else {key: value[1:] for key, value in piece.items()})
+        t0 += phase.duration
+        boundaries.append(t0)
+        actuators = piece["actuators"][-1]
+    merged = {key: np.concatenate([p[key] for p in pieces]) for key in pieces[0]}
+    return Plan(merged["time"], merged["tip"], merged["tip_rate"], merged["joints"], merged["joint_rates"],
+                merged["actuators"], merged["actuator_rates"], np.array(boundaries), _margin(kin, merged["actuators"]),
+                tuple(p.name for p in spec.phases), tuple(p.tracked for p in spec.phases))
+
+
+def _actuator_move(spec: PlanSpec, source: str, kin: Kinematics, phase, where: str, start: NDArray[np.float64]
+                   ) -> dict[str, NDArray[np.float64]]:
+    target = start.copy()
+    try:
+        if phase.tip is not None:
+            target = kin.joints_to_cylinders(kin.inverse(*phase.tip, phase.pitch, kin.cylinders_to_joints(start)[3]))
+        for actuator, value in phase.targets.items():
+            target[actuator] = value
+        kin.cylinders_to_joints(target)
+    except KinematicsError as error:
+        raise InputError(source, where, f"phase {phase.name!r}: its target is not reachable: {_reason(error)}") from None
+    time = sample_times(0.0, phase.duration, spec.sample_time)
+    s, ds_dtau = time_law(time / phase.duration, spec.ramp_fraction)
+    actuators = start + s[:, None] * (target - start)
+    actuator_rates = (ds_dtau / phase.duration)[:, None] * (target - start)
+    joints = kin.cylinders_to_joints(actuators)  # inside the strokes: both ends are, and the path is linear
+    joint_rates = actuator_rates / kin.cylinder_derivatives(joints)
+    tip = np.column_stack(kin.forward(joints))
+    tip_rate = np.einsum("nij,nj->ni", kin.forward_jacobian(joints), joint_rates)
+    return {"time": time, "tip": tip, "tip_rate": tip_rate, "joints": joints, "joint_rates": joint_rates,
+            "actuators": actuators, "actuator_rates": actuator_rates}
+
+
+def _line_move(spec: PlanSpec, source: str, kin: Kinematics, phase, where: str, start: NDArray[np.float64]
+               ) -> dict[str, NDArray[np.float64]]:
+    joints = kin.cylinders_to_joints(start)
+    here = np.array(kin.forward(joints))
+    pitch = here[3] if phase.pitch is None else phase.pitch
+    line = PlanSpec(spec.sample_time, float(start[3]), "keypoints", spec.ramp_fraction,
+                    (KeyPoint(0.0, here[:3], float(here[3])), KeyPoint(phase.duration, phase.tip, float(pitch))))
+    try:
+        plan = plan_path(line, source, kin)
+    except InputError as error:
+        message = str(error).split(": ", 2)[-1]
+        raise InputError(source, where, f"phase {phase.name!r}: {message}") from None
+    return {"time": plan.time, "tip": plan.tip, "tip_rate": plan.tip_rate, "joints": plan.joints,
+            "joint_rates": plan.joint_rates, "actuators": plan.actuators, "actuator_rates": plan.actuator_rates}
 
 
 def _reason(error: KinematicsError) -> str:

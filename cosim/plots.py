@@ -101,3 +101,104 @@ def _save(figure, path: Path) -> Path:
     figure.savefig(path, dpi=120)
     plt.close(figure)
     return path
+
+
+def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str) -> list[Path]:
+    """The co-simulation's figures: tip path against the plan, cylinders against their references,
+    joint angles, pressures, pump, soil and payload."""
+    directory.mkdir(parents=True, exist_ok=True)
+    time = columns["time"]
+    return [
+        _run_tip_path(columns, plan, directory / "tip_path_xz.png", title),
+        _run_cylinders(columns, plan, directory / "cylinder_lengths.png", title),
+        _run_joints(columns, directory / "joint_angles.png", title),
+        _series(time, [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
+                + [("hydraulics.pump.pressure", "pump")], columns, 1e-5, "pressure [bar]",
+                directory / "pressures.png", f"{title}: chamber and pump pressures"),
+        _pump(columns, directory / "pump.png", title),
+        _soil(columns, directory / "soil_payload.png", title),
+    ]
+
+
+def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
+    figure, (xz, error) = plt.subplots(2, 1, figsize=(9, 7), height_ratios=(2, 1))
+    radius = np.hypot(columns["mechanics.tip.x"], columns["mechanics.tip.y"])
+    planned = np.hypot(columns["plan.tip.x"], columns["plan.tip.y"])
+    xz.plot(planned * 1000.0, columns["plan.tip.z"] * 1000.0, "--", color="tab:red", label="plan")
+    xz.plot(radius * 1000.0, columns["mechanics.tip.z"] * 1000.0, color="tab:blue", label="co-simulation")
+    xz.set_xlabel("x (radial, in the attachment plane) [mm]")
+    xz.set_ylabel("z [mm]")
+    xz.set_aspect("equal", adjustable="datalim")
+    xz.legend(fontsize="small")
+    xz.grid(True, alpha=0.3)
+    xz.set_title(f"{title}: bucket tip path")
+    for axis, label in (("x", "x"), ("z", "z")):
+        error.plot(columns["time"], (columns[f"mechanics.tip.{axis}"] - columns[f"plan.tip.{axis}"]) * 1000.0,
+                   label=f"error in {label}")
+    error.set_xlabel("time [s]")
+    error.set_ylabel("tip error [mm]")
+    error.legend(fontsize="small")
+    error.grid(True, alpha=0.3)
+    return _save(figure, path)
+
+
+def _run_cylinders(columns, plan: Plan, path: Path, title: str) -> Path:
+    figure, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
+        axis.plot(plan.time, plan.actuators[:, index] * 1000.0, "--", color="0.4", label="reference")
+        axis.plot(columns["time"], columns[f"mechanics.{name}.length"] * 1000.0, color=f"C{index}", label="actual")
+        axis.set_title(f"{name} cylinder", fontsize="medium")
+        axis.set_ylabel("length [mm]")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize="x-small")
+    for axis in axes[1]:
+        axis.set_xlabel("time [s]")
+    figure.suptitle(f"{title}: cylinder lengths against their references")
+    return _save(figure, path)
+
+
+def _run_joints(columns, path: Path, title: str) -> Path:
+    names = [("mechanics.joint.theta1", JOINT_LABELS[0]), ("mechanics.joint.theta2", JOINT_LABELS[1]),
+             ("mechanics.joint.theta3", JOINT_LABELS[2]), ("mechanics.joint.theta4", JOINT_LABELS[3])]
+    return _series(columns["time"], names, columns, 180.0 / np.pi, "joint angle [deg]", path,
+                   f"{title}: joint angles")
+
+
+def _pump(columns, path: Path, title: str) -> Path:
+    figure, (flow, power) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    flow.plot(columns["time"], columns["hydraulics.pump.flow"] * 60000.0)
+    flow.set_ylabel("pump flow [L/min]")
+    power.plot(columns["time"], columns["hydraulics.pump.power"] / 1000.0, color="tab:orange")
+    power.set_ylabel("pump power [kW]")
+    power.set_xlabel("time [s]")
+    for axis in (flow, power):
+        axis.grid(True, alpha=0.3)
+    flow.set_title(f"{title}: pump")
+    return _save(figure, path)
+
+
+def _soil(columns, path: Path, title: str) -> Path:
+    figure, (force, payload) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for axis_name in ("x", "z"):
+        force.plot(columns["time"], columns[f"mechanics.soil.force_{axis_name}"] / 1000.0, label=f"force {axis_name}")
+    force.set_ylabel("soil force [kN]")
+    force.legend(fontsize="small")
+    payload.plot(columns["time"], columns["mechanics.payload.mass"], color="saddlebrown")
+    payload.set_ylabel("payload [kg]")
+    payload.set_xlabel("time [s]")
+    for axis in (force, payload):
+        axis.grid(True, alpha=0.3)
+    force.set_title(f"{title}: soil force on the tip and payload")
+    return _save(figure, path)
+
+
+def _series(time, names, columns, scale: float, ylabel: str, path: Path, title: str) -> Path:
+    figure, axis = plt.subplots(figsize=(9, 5))
+    for column, label in names:
+        axis.plot(time, columns[column] * scale, label=label)
+    axis.set_xlabel("time [s]")
+    axis.set_ylabel(ylabel)
+    axis.grid(True, alpha=0.3)
+    axis.legend(fontsize="x-small", ncol=3)
+    axis.set_title(title)
+    return _save(figure, path)

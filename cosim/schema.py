@@ -40,6 +40,15 @@ class Text:
 
 
 @dataclass(frozen=True)
+class NumberMap:
+    """A table of free names (checked elsewhere, e.g. against the FMUs) to numbers."""
+
+    unit: str = "the parameter's unit"
+    required: bool = False
+    default: Any = None
+
+
+@dataclass(frozen=True)
 class Table:
     fields: dict[str, "Spec"]
     required: bool = True
@@ -52,7 +61,7 @@ class TableList:
     required: bool = True
 
 
-Spec = Union[Number, Text, Table, TableList]
+Spec = Union[Number, Text, Table, TableList, NumberMap]
 
 
 @dataclass
@@ -95,6 +104,10 @@ class Checker:
             if len(value) < spec.min_items:
                 self._fail(where, f"needs at least {spec.min_items} entries, got {len(value)}")
             return [self._table(spec.item, v, f"{where}[{i}]") for i, v in enumerate(value)]
+        if isinstance(spec, NumberMap):
+            if not isinstance(value, dict):
+                self._fail(where, f"expected a table of names to numbers, got {_shown(value)}")
+            return {name: self._number(Number(spec.unit), v, f'{where}."{name}"') for name, v in value.items()}
         if isinstance(spec, Text):
             if not isinstance(value, str):
                 self._fail(where, f"expected text, got {_shown(value)}")

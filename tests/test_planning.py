@@ -181,3 +181,42 @@ def test_sample_times_end_exactly():
     assert sample_times(0.0, 10.0, 0.01)[-1] == 10.0
     uneven = sample_times(1.0, 2.0, 0.3)
     assert uneven == pytest.approx([1.0, 1.3, 1.6, 1.9, 2.0], abs=1e-12)
+
+
+DIG_CYCLE = ROOT / "scenarios" / "dig_cycle.toml"
+
+
+def test_dig_cycle_phases_move_what_the_paper_says():
+    """Seven phases of 5 s: the telescope alone goes 1756.9 -> 2677.2 mm and then stays; the swing
+    alone turns 0 -> 45 deg; the bucket alone goes to its minimum; the cycle returns to the dig start."""
+    scenario = load_scenario(DIG_CYCLE)
+    plan = plan_scenario(scenario)
+    assert plan.keypoint_times == pytest.approx(np.arange(8) * 5.0)
+    assert plan.phase_names == ("adjust telescopic arm", "position", "dig", "lift", "swing", "dump", "return")
+
+    def during(k):
+        return (plan.time >= plan.keypoint_times[k]) & (plan.time <= plan.keypoint_times[k + 1])
+
+    moved = [np.ptp(plan.actuators[during(k)], axis=0) for k in range(7)]
+    assert plan.actuators[0, 3] == pytest.approx(1.7569) and plan.actuators[-1, 3] == pytest.approx(2.6772)
+    assert np.all(moved[0][[0, 1, 2, 4]] < 1e-12) and moved[0][3] == pytest.approx(0.9203)
+    assert all(moved[k][3] < 1e-12 for k in range(1, 7))  # constant from 5 s on
+    assert np.all(moved[4][1:] < 1e-12) and np.degrees(moved[4][0]) == pytest.approx(45.0)
+    assert np.all(moved[5][:4] < 1e-12) and plan.actuators[during(5)][-1, 4] == pytest.approx(1.570)
+    dig_start = np.array([6.5, 0.0, 1.0])
+    assert plan.tip[np.searchsorted(plan.time, 10.0), :3] == pytest.approx(dig_start, abs=1e-9)
+    assert plan.tip[-1, :3] == pytest.approx(dig_start, abs=1e-9)
+    assert plan.phase_tracked == (True, True, False, False, True, True, True)
+    lo, hi = kin.default().actuator_limits()
+    assert np.all(plan.actuators >= lo - 1e-12) and np.all(plan.actuators <= hi + 1e-12)
+    rates = np.gradient(plan.actuators, plan.time, axis=0)
+    assert np.max(np.abs(rates[2:-2] - plan.actuator_rates[2:-2])) < 2e-3 * np.max(np.abs(plan.actuator_rates))
+
+
+def test_unreachable_phase_target_names_the_phase(tmp_path):
+    """A phase whose pose cannot be reached is an error naming plan.phases[i] and the phase."""
+    text = DIG_CYCLE.read_text().replace("tip_mm = [5500.0, 0.0, 3000.0]", "tip_mm = [15500.0, 0.0, 3000.0]")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=r"plan\.phases\[3\]: phase 'lift': its target is not reachable: reach"):
+        plan_scenario(load_scenario(path))

@@ -1,0 +1,414 @@
+"""The co-simulation master: the three FMUs through FMPy's FMU2Slave, coupled at a fixed macro step
+by Gauss-Seidel (default) or Jacobi, the controller fed from the plan at its own sample time.
+
+The step path makes FMI calls through the FMUs' ctypes functions on buffers allocated once; results
+go into a preallocated NumPy array at the output interval.
+"""
+from __future__ import annotations
+
+import collections
+import ctypes
+import difflib
+import sys
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from fmpy import extract
+from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+from fmpy.logging import addLoggerProxy
+from numpy.typing import NDArray
+
+from .dynamics import default as default_dynamics
+from .machine import ACTUATORS, CYLINDERS, load_machine
+from .planning import Plan
+from .system import System
+
+STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+COUPLED = ("hydraulics", "mechanics")  # stepped every macro step, in this order for Gauss-Seidel
+ALGORITHMS = ("gauss-seidel", "jacobi")
+
+
+class CoSimulationError(RuntimeError):
+    """An FMU refused a call: which one, when, and what it logged."""
+
+    def __init__(self, component: str, function: str, time_s: float, status: int, log: list[str]):
+        self.component, self.function, self.time, self.status, self.log = component, function, time_s, status, log
+        lines = "\n".join(f"  {line}" for line in log[-10:]) or "  (the FMU logged nothing)"
+        super().__init__(f"{component}: {function} returned {STATUS[status]} at t = {time_s:.6g} s; its log:\n{lines}")
+
+
+class ParameterError(ValueError):
+    """A --set or scenario parameter that no FMU has."""
+
+
+@dataclass(frozen=True)
+class Settings:
+    macro_step: float = 1e-3  # s
+    algorithm: str = "gauss-seidel"
+    output_interval: float = 0.01  # s
+    extrapolation: bool = False  # linear extrapolation of the coupling inputs over each step
+
+
+class Instance:
+    """One FMU in the loop: raw ctypes calls on buffers made once, its log kept for error reports."""
+
+    def __init__(self, name: str, source: str, description, unpacked: str):
+        self.name = name
+        self.description = description
+        self.variables = {v.name: v for v in description.modelVariables}
+        self.log: collections.deque[str] = collections.deque(maxlen=50)
+        self.fmu = FMU2Slave(guid=description.guid, unzipDirectory=unpacked,
+                             modelIdentifier=description.coSimulation.modelIdentifier, instanceName=name)
+        self._callbacks = self._make_callbacks()
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
+        functions = self.fmu._functions
+        self.component = self.fmu.component
+        self._get_real, self._set_real = functions["fmi2GetReal"], functions["fmi2SetReal"]
+        self._do_step = functions["fmi2DoStep"]
+        # the step path's own prototypes, taking plain addresses: values go straight to and from
+        # the run's arrays, with no conversion or copy on the way
+        address = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
+        self.get_at = address(("fmi2GetReal", self.fmu.dll))
+        self.set_at = address(("fmi2SetReal", self.fmu.dll))
+        self.step_at = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)(
+            ("fmi2DoStep", self.fmu.dll))
+
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        def logger(_environment, _instance, status, category, message):
+            self.log.append(f"[{STATUS[status] if status < len(STATUS) else status}] {message.decode(errors='replace')}")
+
+        callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = self._logger
+        callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        callbacks.freeMemory = defaultCallbacks.freeMemory
+        addLoggerProxy(ctypes.byref(callbacks))
+        return callbacks
+
+    def references(self, names: list[str]) -> ctypes.Array:
+        missing = [n for n in names if n not in self.variables]
+        if missing:
+            raise ParameterError(f"{self.name} has no variable {missing[0]!r}")
+        return (ctypes.c_uint * len(names))(*(self.variables[n].valueReference for n in names))
+
+    def check(self, function: str, status: int, time_s: float) -> None:
+        if status > 1:
+            raise CoSimulationError(self.name, function, time_s, status, list(self.log))
+
+    def get(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
+        self.check("fmi2GetReal", self._get_real(self.component, refs, len(refs), values), time_s)
+
+    def set(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
+        self.check("fmi2SetReal", self._set_real(self.component, refs, len(refs), values), time_s)
+
+    def step(self, time_s: float, step: float) -> None:
+        self.check("fmi2DoStep", self._do_step(self.component, time_s, step, 1), time_s)
+
+    def outputs(self) -> list[str]:
+        return [v.name for v in self.description.modelVariables if v.causality == "output" and v.type == "Real"]
+
+    def free(self) -> None:
+        try:
+            self.fmu.terminate()
+        except Exception:  # an instance in error state cannot terminate; freeing still releases it
+            pass
+        self.fmu.freeInstance()
+
+
+class Link:
+    """Values from one component's outputs into another's inputs, through one buffer."""
+
+    def __init__(self, source: Instance, target: Instance, source_names: list[str], target_names: list[str]):
+        self.source, self.target = source, target
+        self.source_refs, self.target_refs = source.references(source_names), target.references(target_names)
+        self.values = (ctypes.c_double * len(source_names))()
+        self.names = tuple(f"{target.name}.{n}" for n in target_names)
+        self.offset = 0  # its first column in the run's coupling history
+
+
+@dataclass
+class RunResult:
+    time: NDArray[np.float64]
+    columns: dict[str, NDArray[np.float64]]
+    interface_energy_mismatch: float  # J, integral of (hydraulic port power - mechanical port power)
+    largest_jumps: dict[str, float]  # per coupled input, the largest change between macro steps
+    wall_time: float
+    settings: Settings
+    parameters: dict[str, dict[str, float]]
+
+
+def holding_pressures(forces: NDArray[np.float64], tank_pressure: float) -> dict[str, float]:
+    """Chamber pressures that make the cylinder forces F = count ((pA - tank) A_cap - (pB - tank) A_rod)
+    (the Hydraulics FMU's: the tank is vented, so its pressure also acts on the rod), the side that
+    does not carry the load at tank pressure."""
+    machine = load_machine()
+    pressures = {}
+    for index, cylinder in enumerate(CYLINDERS, start=1):
+        spec = machine["cylinders"][cylinder]
+        cap = np.pi / 4 * spec["bore"] ** 2
+        rod = cap - np.pi / 4 * spec["rod"] ** 2
+        force = forces[index] / spec["count"]
+        pressures[f"{cylinder}.pA"] = tank_pressure + max(force, 0.0) / cap
+        pressures[f"{cylinder}.pB"] = tank_pressure + max(-force, 0.0) / rod
+    return pressures
+
+
+class CoSimulation:
+    """Set up once, then run(): the plan's first pose, forces that hold it, references from the plan."""
+
+    def __init__(self, system: System, plan: Plan, settings: Settings = Settings(),
+                 parameters: dict[str, float] | None = None):
+        if settings.algorithm not in ALGORITHMS:
+            raise ValueError(f"algorithm {settings.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+        self.system, self.plan, self.settings = system, plan, settings
+        self.instances = {c.name: Instance(c.name, str(c.source), c.description, extract(str(c.source)))
+                          for c in system.components}
+        try:
+            self._parameters = self._resolve(parameters or {})
+            self._initialize()
+            self._links = self._make_links()
+        except BaseException:
+            self.free()
+            raise
+
+    # -- set-up ---------------------------------------------------------------------------------------
+    def _resolve(self, parameters: dict[str, float]) -> dict[str, dict[str, float]]:
+        """'instance.variable' -> value, checked: the instance exists and has that parameter."""
+        resolved: dict[str, dict[str, float]] = {name: {} for name in self.instances}
+        for key, value in parameters.items():
+            name, _, variable = key.partition(".")
+            if name not in self.instances:
+                near = difflib.get_close_matches(name, self.instances, n=3)
+                raise ParameterError(f"{key}: no instance {name!r}" + (f"; did you mean {', '.join(near)}?" if near else
+                                                                       f" (instances: {', '.join(self.instances)})"))
+            known = self.instances[name].variables
+            if variable not in known or known[variable].causality != "parameter":
+                candidates = [n for n, v in known.items() if v.causality == "parameter"]
+                near = difflib.get_close_matches(variable, candidates, n=3, cutoff=0.5)
+                hint = f"; did you mean {', '.join(f'{name}.{n}' for n in near)}?" if near else ""
+                raise ParameterError(f"{key}: {name} has no parameter {variable!r}{hint}")
+            resolved[name][variable] = float(value)
+        return resolved
+
+    def _set_named(self, instance: Instance, values: dict[str, float]) -> None:
+        if not values:
+            return
+        integer = {n: v for n, v in values.items() if instance.variables[n].type == "Integer"}
+        real = {n: v for n, v in values.items() if n not in integer}
+        if real:
+            instance.set(instance.references(list(real)), (ctypes.c_double * len(real))(*real.values()), 0.0)
+        if integer:
+            status = instance.fmu._functions["fmi2SetInteger"](
+                instance.component, instance.references(list(integer)), len(integer),
+                (ctypes.c_int * len(integer))(*(int(v) for v in integer.values())))
+            instance.check("fmi2SetInteger", status, 0.0)
+
+    def _initialize(self) -> None:
+        """Mechanics at the plan's first pose; hydraulic pressures that hold it; controller at rest."""
+        plan, instances = self.plan, self.instances
+        mechanics, hydraulics, controller = instances["mechanics"], instances["hydraulics"], instances["controller"]
+        start = plan.actuators[0]
+        pose = {"initial.swing_angle": start[0], **{f"initial.{c}.length": start[i] for i, c in enumerate(CYLINDERS, 1)}}
+        for instance in instances.values():
+            instance.fmu.setupExperiment(startTime=plan.time[0])
+            instance.fmu.enterInitializationMode()
+        self._set_named(mechanics, {**pose, **self._parameters["mechanics"]})
+        instance_check = mechanics.fmu._functions["fmi2ExitInitializationMode"](mechanics.component)
+        mechanics.check("fmi2ExitInitializationMode", instance_check, plan.time[0])
+        forces = default_dynamics().holding_forces(plan.joints[0], 0.0)
+        tank = hydraulics.variables["tank.pressure"].start
+        tank = float(self._parameters["hydraulics"].get("tank.pressure", tank))
+        self._set_named(hydraulics, {**holding_pressures(forces, tank), **self._parameters["hydraulics"]})
+        self._set_named(controller, self._parameters["controller"])
+        # the motion the others start from, and the controller's first references
+        self._copy_connected("mechanics", plan.time[0])
+        self._reference_refs = controller.references([f"{a}.reference" for a in ACTUATORS]
+                                                     + [f"{a}.reference_rate" for a in ACTUATORS])
+        self._references = self._reference_table()
+        self._reference_values = (ctypes.c_double * 10)()
+        self._set_references(0)
+        for name in ("hydraulics", "controller"):
+            status = instances[name].fmu._functions["fmi2ExitInitializationMode"](instances[name].component)
+            instances[name].check("fmi2ExitInitializationMode", status, plan.time[0])
+
+    def _copy_connected(self, source: str, time_s: float) -> None:
+        for c in self.system.connections:
+            if c.start_component == source:
+                values = (ctypes.c_double * 1)()
+                self.instances[source].get(self.instances[source].references([c.start_variable]), values, time_s)
+                self.instances[c.end_component].set(self.instances[c.end_component].references([c.end_variable]),
+                                                    values, time_s)
+
+    def _reference_table(self) -> NDArray[np.float64]:
+        """Positions and rates at the controller's sample instants (held after the plan's end)."""
+        sample = self.instances["controller"].variables["sample_time"].start
+        self.controller_multiple = max(1, int(round(float(sample) / self.settings.macro_step)))
+        period = self.controller_multiple * self.settings.macro_step
+        count = int(np.ceil((self.plan.time[-1] - self.plan.time[0]) / period - 1e-9)) + 1
+        times = self.plan.time[0] + period * np.arange(count + 1)
+        columns = [np.interp(times, self.plan.time, self.plan.actuators[:, i]) for i in range(5)]
+        columns += [np.interp(times, self.plan.time, self.plan.actuator_rates[:, i]) for i in range(5)]
+        return np.ascontiguousarray(np.column_stack(columns))
+
+    def _set_references(self, sample: int) -> None:
+        row = self._references[min(sample, len(self._references) - 1)]
+        ctypes.memmove(self._reference_values, row.ctypes.data, 10 * 8)
+        self.instances["controller"].set(self._reference_refs, self._reference_values, 0.0)
+
+    def _make_links(self) -> dict[str, list[Link]]:
+        """Per target component, its inputs grouped by source component."""
+        grouped: dict[tuple[str, str], list] = collections.defaultdict(list)
+        for c in self.system.connections:
+            grouped[(c.start_component, c.end_component)].append(c)
+        links: dict[str, list[Link]] = collections.defaultdict(list)
+        for (source, target), connections in grouped.items():
+            links[target].append(Link(self.instances[source], self.instances[target],
+                                      [c.start_variable for c in connections], [c.end_variable for c in connections]))
+        return links
+
+    # -- the run ------------------------------------------------------------------------------------
+    def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        settings, plan = self.settings, self.plan
+        h = settings.macro_step
+        t0, t_end = float(plan.time[0]), float(plan.time[-1])
+        steps = int(round((t_end - t0) / h))
+        every = max(1, int(round(settings.output_interval / h)))
+        controller = self.instances["controller"]
+        multiple = self.controller_multiple
+        recorded = {name: instance.outputs() for name, instance in self.instances.items()}
+        record_refs = {name: self.instances[name].references(names) for name, names in recorded.items()}
+        record_values = {name: (ctypes.c_double * len(names))() for name, names in recorded.items()}
+        rows = steps // every + 1
+        table = np.empty((rows, sum(len(v) for v in recorded.values())))
+        times = np.empty(rows)
+        # every value exchanged between hydraulics and mechanics, at every macro step: the coupling
+        # jumps and the interface's energy follow from it after the run, at no cost per step
+        coupled = [link for name in COUPLED for link in self._links[name]]
+        width = 0
+        for link in coupled:
+            link.offset = width
+            width += len(link.values)
+        history = np.zeros((steps + 1, width))
+        exchanges = {name: self._exchanges(name) for name in COUPLED}
+        steppers = [(self.instances[name], self.instances[name].step_at, self.instances[name].component)
+                    for name in COUPLED]
+        jacobi = settings.algorithm == "jacobi"
+        extrapolate = settings.extrapolation
+        started = time.perf_counter()
+        row = 0
+        for k in range(steps + 1):
+            t = t0 + k * h
+            if k % every == 0:
+                self._record(table, row, record_refs, record_values, t)
+                times[row] = t
+                row += 1
+                if progress is not None:
+                    progress((t - t0) / max(t_end - t0, 1e-12))
+            if k == steps:
+                for name in COUPLED:  # the last values, for the interface's energy
+                    self._exchange(exchanges[name], history, k, t, write=False)
+                break
+            if k > 0 and k % multiple == 0:
+                # the controller lags one sample: doStep(t - H, H) takes the sample at t from inputs at t
+                self._pull("controller", t)
+                self._set_references(k // multiple)
+                controller.step(t - multiple * h, multiple * h)
+            if jacobi:
+                for name in COUPLED:
+                    self._exchange(exchanges[name], history, k, t, write=False)
+                for name, (instance, do_step, component) in zip(COUPLED, steppers):
+                    self._exchange(exchanges[name], history, k, t, read=False, extrapolate=extrapolate)
+                    if do_step(component, t, h, 1) > 1:
+                        instance.step(t, h)  # raises with the FMU's log
+            else:
+                for name, (instance, do_step, component) in zip(COUPLED, steppers):
+                    self._exchange(exchanges[name], history, k, t, extrapolate=extrapolate)
+                    if do_step(component, t, h, 1) > 1:
+                        instance.step(t, h)
+        wall = time.perf_counter() - started
+        columns = {}
+        offset = 0
+        for name, names in recorded.items():
+            for i, variable in enumerate(names):
+                columns[f"{name}.{variable}"] = table[:row, offset + i]
+            offset += len(names)
+        jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
+        names = [n for link in coupled for n in link.names]
+        mismatch = self._interface_energy(history, names, jacobi) * h
+        return RunResult(times[:row], columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
+                         self._parameters)
+
+    def _exchanges(self, target: str) -> list[tuple]:
+        """The target's input links as tuples of what the calls need, resolved once."""
+        return [(link, link.source.get_at, link.source.component, ctypes.addressof(link.source_refs),
+                 link.target.set_at, link.target.component, ctypes.addressof(link.target_refs), len(link.values),
+                 8 * link.offset, ctypes.addressof(link.values)) for link in self._links[target]]
+
+    @staticmethod
+    def _exchange(exchanges: list[tuple], history: NDArray[np.float64], k: int, t: float, read: bool = True,
+                  write: bool = True, extrapolate: bool = False) -> None:
+        """Read the sources' outputs into row k of the history, and give them to the target from there."""
+        row = history.ctypes.data + 8 * k * history.shape[1]
+        for link, get, source, source_refs, put, target, target_refs, n, offset, scratch in exchanges:
+            if read and get(source, source_refs, n, row + offset) > 1:
+                link.source.get(link.source_refs, link.values, t)  # raises with the FMU's log
+            values = row + offset
+            if write and extrapolate and k >= 2:
+                # half a step ahead on the line through the last two values: the mean over the step
+                columns = slice(link.offset, link.offset + n)
+                latest = k if read else k - 1
+                link_values = np.frombuffer(link.values, dtype=np.float64)
+                link_values[:] = 1.5 * history[latest, columns] - 0.5 * history[latest - 1, columns]
+                values = scratch
+            if write and put(target, target_refs, n, values) > 1:
+                link.target.set(link.target_refs, link.values, t)  # raises with the FMU's log
+
+    @staticmethod
+    def _interface_energy(history: NDArray[np.float64], names: list[str], jacobi: bool) -> float:
+        """Sum over the macro steps of the hydraulic port power (its forces at the step's end times the
+        velocities it was given) minus the mechanical port power (the forces it was given times its
+        velocities at the step's end), in W; times the step it is the energy mismatch."""
+        forces = [names.index(f"mechanics.{c}.force") for c in CYLINDERS] + [names.index("mechanics.swing.torque")]
+        speeds = [names.index(f"hydraulics.{c}.velocity") for c in CYLINDERS] + [names.index("hydraulics.swing.speed")]
+        f, v = history[:, forces], history[:, speeds]
+        # Gauss-Seidel reads the forces after the hydraulics' step: row k holds them at the step's end
+        hydraulic_force = f[1:] if jacobi else f[:-1]
+        return float(np.sum(hydraulic_force * v[:-1]) - np.sum(f[:-1] * v[1:]))
+
+    def _record(self, table, row, refs, values, t) -> None:
+        offset = 0
+        for name, instance in self.instances.items():
+            instance.get(refs[name], values[name], t)
+            n = len(refs[name])
+            table[row, offset:offset + n] = np.frombuffer(values[name], dtype=np.float64, count=n)
+            offset += n
+
+    def _pull(self, target: str, t: float) -> None:
+        for link in self._links[target]:
+            link.source.get(link.source_refs, link.values, t)
+            link.target.set(link.target_refs, link.values, t)
+
+    def free(self) -> None:
+        for instance in self.instances.values():
+            instance.free()
+
+
+def console_progress(label: str) -> Callable[[float], None]:
+    """A one-line progress bar on stderr, redrawn at each whole percent (nothing when not a terminal)."""
+    state = {"last": -1}
+    if not sys.stderr.isatty():
+        return lambda fraction: None
+
+    def show(fraction: float) -> None:
+        percent = int(fraction * 100)
+        if percent != state["last"]:
+            state["last"] = percent
+            bar = "#" * (percent // 4) + "." * (25 - percent // 4)
+            sys.stderr.write(f"\r{label} [{bar}] {percent:3d} %")
+            if percent >= 100:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    return show

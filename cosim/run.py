@@ -1,0 +1,110 @@
+"""`excavator run`: plan a scenario, co-simulate it, and write timeseries.csv, summary.json and the
+figures, all or nothing."""
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .machine import ACTUATORS
+from .master import CoSimulation, RunResult, Settings, console_progress
+from .planning import Plan, plan_scenario
+from .results import output_directory, write_csv, write_json
+from .scenario import Scenario, load_scenario
+from .system import System, load_system
+
+
+def parse_assignments(assignments: list[str]) -> dict[str, float]:
+    """--set instance.parameter=value, as numbers."""
+    values = {}
+    for text in assignments:
+        name, sep, value = text.partition("=")
+        if not sep or not name.strip():
+            raise ValueError(f"--set {text!r}: expected instance.parameter=value")
+        try:
+            values[name.strip()] = float(value)
+        except ValueError:
+            raise ValueError(f"--set {text!r}: {value!r} is not a number") from None
+    return values
+
+
+def tip_errors(result: RunResult, plan: Plan, selected: np.ndarray | None = None) -> dict[str, float]:
+    """Actual tip against the planned tip at the same times, mm (DESIGN.md section 5), over the
+    selected samples (default: the plan's tracked phases)."""
+    keep = plan.tracked(result.time) if selected is None else selected
+    if not np.any(keep):
+        return {key: float("nan") for key in ("max_x", "mean_x", "max_z", "mean_z", "rms")}
+    error = {axis: (result.columns[f"mechanics.tip.{axis}"][keep]
+                    - np.interp(result.time[keep], plan.time, plan.tip[:, index])) * 1000.0
+             for index, axis in enumerate(("x", "y", "z"))}
+    return {"max_x": float(np.max(np.abs(error["x"]))), "mean_x": float(np.mean(np.abs(error["x"]))),
+            "max_z": float(np.max(np.abs(error["z"]))), "mean_z": float(np.mean(np.abs(error["z"]))),
+            "rms": float(np.sqrt(np.mean(error["x"] ** 2 + error["y"] ** 2 + error["z"] ** 2)))}
+
+
+def phase_errors(result: RunResult, plan: Plan) -> dict[str, dict[str, float]]:
+    """The tip errors of each phase, tracked or not."""
+    errors = {}
+    for index, name in enumerate(plan.phase_names):
+        start, end = plan.keypoint_times[index], plan.keypoint_times[index + 1]
+        inside = (result.time > start) & (result.time <= end) if index else (result.time <= end)
+        errors[name] = {"tracked": plan.phase_tracked[index], **tip_errors(result, plan, inside)}
+    return errors
+
+
+def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, parameters: dict[str, float]
+            ) -> dict[str, Any]:
+    columns = result.columns
+    duration = float(result.time[-1] - result.time[0])
+    pressures = {f"{c}.{side}": float(np.max(columns[f"hydraulics.{c}.{side}"]))
+                 for c in ACTUATORS for side in ("pA", "pB") if f"hydraulics.{c}.{side}" in columns}
+    return {
+        "scenario": str(scenario.path), "name": scenario.name, "description": scenario.description,
+        "cosim_version": __version__,
+        "tip_error_mm": tip_errors(result, plan),
+        "phase_tip_error_mm": phase_errors(result, plan),
+        "peak_pressure_bar": {k: v / 1e5 for k, v in pressures.items()}
+                             | {"pump": float(np.max(columns["hydraulics.pump.pressure"])) / 1e5},
+        "pump_energy_kJ": float(columns["hydraulics.pump.energy"][-1]) / 1e3,
+        "payload_max_kg": float(np.max(columns["mechanics.payload.mass"])),
+        "interface_energy_mismatch_J": result.interface_energy_mismatch,
+        "largest_coupling_jump": result.largest_jumps,
+        "wall_time_s": result.wall_time,
+        "real_time_factor": duration / result.wall_time if result.wall_time > 0 else None,
+        "fmu_sha256": {c.name: hashlib.sha256(c.source.read_bytes()).hexdigest() for c in system.components},
+        "settings": {"macro_step_s": result.settings.macro_step, "algorithm": result.settings.algorithm,
+                     "output_interval_s": result.settings.output_interval,
+                     "extrapolation": result.settings.extrapolation, "plan_sample_time_s": scenario.plan.sample_time,
+                     "tele_length_m": scenario.plan.tele_length, "pitch": scenario.plan.pitch_mode},
+        "parameters": parameters,
+    }
+
+
+def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], root: Path,
+                 progress: bool = True) -> tuple[Path, dict[str, Any]]:
+    from .plots import run_figures
+
+    scenario = load_scenario(scenario_file)
+    plan = plan_scenario(scenario)
+    system = load_system()
+    parameters = {**scenario.parameters, **parse_assignments(assignments)}
+    settings = Settings(scenario.run.macro_step, scenario.run.algorithm, scenario.run.output_interval,
+                        scenario.run.extrapolation)
+    target = out or root / "results" / scenario.name
+    simulation = CoSimulation(system, plan, settings, parameters)
+    try:
+        result = simulation.run(console_progress(scenario.name) if progress else None)
+    finally:
+        simulation.free()
+    report = summary(scenario, plan, system, result, parameters)
+    columns = {"time": result.time, **result.columns}
+    for axis, index in (("x", 0), ("y", 1), ("z", 2)):
+        columns[f"plan.tip.{axis}"] = np.interp(result.time, plan.time, plan.tip[:, index])
+    with output_directory(target) as staging:
+        write_csv(staging / "timeseries.csv", columns)
+        write_json(staging / "summary.json", report)
+        run_figures(columns, plan, staging / "figures", scenario.name)
+    return target, report

@@ -1,0 +1,175 @@
+"""The co-simulation master: consistent initialisation, agreement of macro steps and algorithms,
+the interface's energy, `excavator run` and how it fails."""
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import kinematics as kin
+from cosim.master import CoSimulation, CoSimulationError, ParameterError, Settings, holding_pressures
+from cosim.planning import plan_path
+from cosim.project import ROOT
+from cosim.scenario import KeyPoint, load_scenario
+from cosim.system import load_system
+from cosim.results import read_csv
+
+LEVELING = ROOT / "scenarios" / "leveling.toml"
+NO_SOIL = {"mechanics.soil.profile_z[0]": -5.0}
+
+
+@pytest.fixture(scope="module")
+def system():
+    return load_system()
+
+
+@pytest.fixture(scope="module")
+def short_leveling():
+    """The leveling line's first 0.6 m in 4 s: the same machine and motion, a shorter run."""
+    scenario = load_scenario(LEVELING)
+    start = scenario.plan.keypoints[0].tip
+    points = (KeyPoint(0.0, start, None), KeyPoint(4.0, start + np.array([-0.6, 0.0, 0.0]), None))
+    return plan_path(dataclasses.replace(scenario.plan, keypoints=points), str(LEVELING), kin.default())
+
+
+def run(system, plan, settings=Settings(), parameters=None):
+    simulation = CoSimulation(system, plan, settings, {**NO_SOIL, **(parameters or {})})
+    try:
+        return simulation.run()
+    finally:
+        simulation.free()
+
+
+def tip(result) -> np.ndarray:
+    return np.column_stack([result.columns[f"mechanics.tip.{a}"] for a in ("x", "y", "z")])
+
+
+def test_holding_pressures_make_the_forces():
+    """The initial chamber pressures give exactly the holding forces, the unloaded side at tank."""
+    forces = np.array([0.0, 2.4e5, -3.0e4, 1.2e4, -5.0e3])
+    pressures = holding_pressures(forces, 1e5)
+    from cosim.machine import load_machine
+    machine = load_machine()
+    for index, cylinder in enumerate(("boom", "arm", "tele", "bucket"), start=1):
+        spec = machine["cylinders"][cylinder]
+        cap = np.pi / 4 * spec["bore"] ** 2
+        rod = cap - np.pi / 4 * spec["rod"] ** 2
+        force = spec["count"] * ((pressures[f"{cylinder}.pA"] - 1e5) * cap - (pressures[f"{cylinder}.pB"] - 1e5) * rod)
+        assert force == pytest.approx(forces[index], rel=1e-12)
+        assert min(pressures[f"{cylinder}.pA"], pressures[f"{cylinder}.pB"]) == pytest.approx(1e5)
+
+
+def test_initialisation_without_transient(system, short_leveling):
+    """Started at the plan's first pose with the pressures that hold it, and told to stay there for
+    2 s, the machine's tip moves by under 2 mm in the first second."""
+    start = short_leveling.tip[0, :3]
+    scenario = load_scenario(LEVELING)
+    points = (KeyPoint(0.0, start, None), KeyPoint(2.0, start + 1e-9, None))
+    still = plan_path(dataclasses.replace(scenario.plan, keypoints=points), "still", kin.default())
+    result = run(system, still)
+    first_second = result.time <= 1.0
+    drift = np.linalg.norm(tip(result)[first_second] - tip(result)[0], axis=1)
+    assert np.max(drift) < 2e-3
+    assert np.linalg.norm(tip(result)[0] - start) < 1e-9
+
+
+def test_half_macro_step_and_jacobi_agree(system, short_leveling):
+    """Halving the macro step (1 -> 0.5 ms) changes the tip path by under 1 mm, Jacobi agrees with
+    Gauss-Seidel within 2 mm, and extrapolating the coupling inputs changes it by under 1 mm."""
+    reference = run(system, short_leveling)
+    half = run(system, short_leveling, Settings(macro_step=5e-4))
+    jacobi = run(system, short_leveling, Settings(algorithm="jacobi"))
+    extrapolated = run(system, short_leveling, Settings(extrapolation=True))
+    assert np.array_equal(reference.time, half.time)
+    assert np.max(np.linalg.norm(tip(reference) - tip(extrapolated), axis=1)) < 1e-3
+    assert np.max(np.linalg.norm(tip(reference) - tip(half), axis=1)) < 1e-3
+    assert np.max(np.linalg.norm(tip(reference) - tip(jacobi), axis=1)) < 2e-3
+    moved = np.linalg.norm(tip(reference)[-1] - tip(reference)[0])
+    assert moved > 0.5  # it did travel the line
+
+
+def test_interface_energy_mismatch_is_small(system, short_leveling):
+    """What the hydraulics deliver and what the mechanics receive at the cylinders differ by under
+    1e-3 of the pump's energy over the run."""
+    result = run(system, short_leveling)
+    pump = result.columns["hydraulics.pump.energy"][-1]
+    assert pump > 1e3
+    assert abs(result.interface_energy_mismatch) < 1e-3 * pump
+
+
+def test_unknown_parameter_lists_near_matches(system, short_leveling):
+    """A parameter no FMU has is refused before anything runs, with the near matches."""
+    with pytest.raises(ParameterError, match=r"mechanics\.soil\.cohesion"):
+        CoSimulation(system, short_leveling, Settings(), {"mechanics.soil.cohesin": 1.0})
+    with pytest.raises(ParameterError, match="no instance 'mechanic'; did you mean mechanics"):
+        CoSimulation(system, short_leveling, Settings(), {"mechanic.soil.cohesion": 1.0})
+
+
+def test_fmu_failure_names_fmu_time_and_log(system, short_leveling):
+    """A parameter that makes the mechanics' integrator give up is reported with the FMU, the time
+    and the FMU's own log."""
+    simulation = CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "mechanics.solver.max_step": 1e-10})
+    try:
+        with pytest.raises(CoSimulationError) as caught:
+            simulation.run()
+    finally:
+        simulation.free()
+    error = caught.value
+    assert error.component == "mechanics" and error.function == "fmi2DoStep" and error.status in (2, 3)
+    assert "more than" in str(error) and "integrator steps" in str(error)
+
+
+def excavator(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, cwd=ROOT)
+
+
+def short_scenario(tmp_path: Path, extra: str = "") -> Path:
+    text = LEVELING.read_text().replace("time_s = 10.0", "time_s = 2.0").replace("[5500.0, 0.0, -1000.0]",
+                                                                                 "[7200.0, 0.0, -1000.0]")
+    path = tmp_path / "short.toml"
+    path.write_text(text + extra)
+    return path
+
+
+def test_excavator_run_writes_the_contract(tmp_path: Path):
+    """timeseries.csv (time, instance.variable, plan.tip.*), summary.json with tip_error_mm and the
+    KPIs, and the figures."""
+    out = tmp_path / "out"
+    result = excavator("run", str(short_scenario(tmp_path)), "--out", str(out), "--set", "controller.boom.ap=7")
+    assert result.returncode == 0, result.stderr
+    columns = read_csv(out / "timeseries.csv")
+    assert list(columns)[0] == "time"
+    for name in ("mechanics.tip.x", "hydraulics.boom.pA", "controller.boom.command", "plan.tip.x", "plan.tip.z"):
+        assert name in columns
+    assert columns["time"][-1] == pytest.approx(2.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert set(summary["tip_error_mm"]) == {"max_x", "mean_x", "max_z", "mean_z", "rms"}
+    assert summary["parameters"]["controller.boom.ap"] == 7.0
+    assert set(summary["fmu_sha256"]) == {"controller", "hydraulics", "mechanics"}
+    assert summary["real_time_factor"] > 1.0
+    errors = np.hypot(columns["mechanics.tip.x"] - columns["plan.tip.x"], columns["mechanics.tip.z"] - columns["plan.tip.z"])
+    assert summary["tip_error_mm"]["max_x"] == pytest.approx(
+        1000 * np.max(np.abs(columns["mechanics.tip.x"] - columns["plan.tip.x"])), rel=1e-6)
+    assert np.max(errors) < 0.1  # it tracks the plan (tuning targets: README)
+    figures = sorted(p.name for p in (out / "figures").iterdir())
+    assert "tip_path_xz.png" in figures and "pressures.png" in figures
+
+
+def test_excavator_run_bad_set_and_failure_write_nothing(tmp_path: Path):
+    """An unknown --set name is a one-line error with near matches; an FMU failure names the FMU,
+    the time and its log; neither leaves an output directory."""
+    out = tmp_path / "out"
+    scenario = short_scenario(tmp_path)
+    bad = excavator("run", str(scenario), "--out", str(out), "--set", "controller.boom.app=7")
+    assert bad.returncode == 2
+    assert len(bad.stderr.strip().splitlines()) == 1 and "did you mean controller.boom.ap" in bad.stderr
+    failed = excavator("run", str(scenario), "--out", str(out), "--set", "mechanics.solver.max_step=1e-10")
+    assert failed.returncode == 1
+    assert "mechanics: fmi2DoStep returned" in failed.stderr and "integrator steps" in failed.stderr
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["short.toml"]
