@@ -141,7 +141,9 @@ class Kinematics:
         q, act = np.empty((len(poses), N_JOINTS)), np.empty((len(poses), N_ACTUATORS))
         status = np.empty(len(poses), dtype=np.intc)
         self._lib.exc_inverse_status_n(self._geometry, len(poses), poses, arm, q, act, status)
-        return q.reshape(shape + (N_JOINTS,)), act.reshape(shape + (N_ACTUATORS,)), (status == 0).reshape(shape)
+        infeasible = status != 0
+        q[infeasible], act[infeasible] = np.nan, np.nan  # not left to whatever the C code stopped at
+        return q.reshape(shape + (N_JOINTS,)), act.reshape(shape + (N_ACTUATORS,)), (~infeasible).reshape(shape)
 
     def pins(self, q: ArrayLike) -> dict[str, NDArray[np.float64]]:
         """The attachment's pins (r, z) in the upper frame for one pose, by name (see PINS)."""

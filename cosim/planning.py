@@ -299,7 +299,7 @@ def _initial_pitch(spec: PlanSpec, source: str, kin: Kinematics, a3: float, tips
     shape = tips.shape[:2] + (len(PITCH_SCAN),)
     _, act, feasible = kin.inverse_feasible(tips[..., 0, None], tips[..., 1, None], tips[..., 2, None], PITCH_SCAN, a3)
     lo, hi = kin.actuator_limits()
-    fraction = ((act - lo) / (hi - lo))[..., list(OPTIMISED_CYLINDERS)]
+    fraction = ((np.where(feasible[..., None], act, lo) - lo) / (hi - lo))[..., list(OPTIMISED_CYLINDERS)]
     margin = np.minimum(fraction, 1.0 - fraction).min(axis=-1)
     score = np.where(feasible, margin, -np.inf).reshape(shape)
     best = score.argmax(axis=-1)
