@@ -317,3 +317,15 @@ def test_runs_alone_in_simulate_fmu_with_an_input_file(tmp_path):
                           output=["boom.length", "bucket.length", "tip.z"], output_interval=0.01)
     assert len(result) > 90 and np.all(np.isfinite(result["boom.length"]))
     assert result["boom.length"][-1] != result["boom.length"][0]
+
+
+def test_frictionless_clay_cuts_finitely():
+    """Undrained clay (internal friction angle 0) gives a finite cutting force with the cohesion term."""
+    q, qd = cutting_state(0.3, 60.0, 0.5)
+    m = Instance("Mechanics", kind="ME")
+    m.start(**{"soil.friction_angle": 0.0, "soil.cohesion": 50e3})
+    states = np.concatenate([q, qd, [0.0, 0.0, 0.0, 0.0, 0.0]])
+    m.fmu.setContinuousStates((ctypes.c_double * len(states))(*states), len(states))
+    force = m.get("soil.force_x")[0]
+    assert math.isfinite(force) and force > 1.2 * 50e3 * 0.3  # at least the cohesion on the cut face
+    m.free()

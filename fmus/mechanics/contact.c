@@ -64,7 +64,7 @@ double ground_height(const soil_params *s, double x)
  * N_q, N_a, and the rake's trigonometry. */
 typedef struct {
     double weight, cohesion, surcharge, adhesion; /* rho g d^2, c d, q d, c_a d */
-    double cot_rake, cos_rake_friction, sin_rake_friction, friction_angle;
+    double cot_rake, cos_rake_friction, sin_rake_friction, tan_friction;
 } fee_cut;
 
 static fee_cut fee_setup(const soil_params *s, double depth, double rake)
@@ -77,13 +77,15 @@ static fee_cut fee_setup(const soil_params *s, double depth, double rake)
     cut.cot_rake = 1.0 / tan(rake);
     cut.cos_rake_friction = cos(rake + s->metal_friction);
     cut.sin_rake_friction = sin(rake + s->metal_friction);
-    cut.friction_angle = s->friction_angle;
+    cut.tan_friction = tan(s->friction_angle);
     return cut;
 }
 
 static double fee_on_plane(const fee_cut *cut, double beta)
 {
-    double cot_b = 1.0 / tan(beta), cot_bp = 1.0 / tan(beta + cut->friction_angle);
+    /* cot(beta + phi) = (1 - tan beta tan phi) / (tan beta + tan phi): one tangent per plane */
+    double tan_b = tan(beta), cot_b = 1.0 / tan_b;
+    double cot_bp = (1.0 - tan_b * cut->tan_friction) / (tan_b + cut->tan_friction);
     double denominator = cut->cos_rake_friction + cut->sin_rake_friction * cot_bp;
     double wedge = cut->cot_rake + cot_b;
     if (!(denominator > 1e-6)) {
