@@ -24,49 +24,13 @@
 #define LITRE_PER_MINUTE (1e-3 / 60.0)
 #define TWO_PI (2.0 * 3.14159265358979323846)
 
-/* Values machine.toml has no key for yet [est]; the macros of the keys named here (requested) take
- * over as soon as the file has them.
- *   hydraulics.port_relief_bar: secondary relief of each cylinder port, above the main relief so
- *     that only outside loads open it [est; 20 t class machines: about 380 bar];
- *   hydraulics.relief_override_bar: a relief valve passes the pump's maximum flow this far above
- *     its setting [est: pilot-operated valve];
- *   hydraulics.anti_cavitation_area: make-up check valve of each port, from the tank: it passes
- *     about 170 L/min at a 0.3 bar drop [est];
- *   hydraulics.cylinder_leakage: internal leakage across the piston [est: 0.06 L/min at 100 bar];
- *   hydraulics.swing_motor.leakage: A <-> B leakage of the motor [est: 2 % of its rated flow at
- *     200 bar];
- *   hydraulics.pump_leakage: the pump's internal leakage to its case [est: 5 % of the maximum
- *     flow at the relief pressure]. */
-#ifdef EXC_MACHINE_HYDRAULICS_PORT_RELIEF_BAR
+/* Short names for machine-file values (their sources: scenarios/machine.toml [hydraulics]). */
 #define PORT_RELIEF_BAR EXC_MACHINE_HYDRAULICS_PORT_RELIEF_BAR
-#else
-#define PORT_RELIEF_BAR 380.0
-#endif
-#ifdef EXC_MACHINE_HYDRAULICS_RELIEF_OVERRIDE_BAR
 #define RELIEF_OVERRIDE_BAR EXC_MACHINE_HYDRAULICS_RELIEF_OVERRIDE_BAR
-#else
-#define RELIEF_OVERRIDE_BAR 5.0
-#endif
-#ifdef EXC_MACHINE_HYDRAULICS_ANTI_CAVITATION_AREA
 #define ANTI_CAVITATION_AREA EXC_MACHINE_HYDRAULICS_ANTI_CAVITATION_AREA
-#else
-#define ANTI_CAVITATION_AREA 5.0e-4
-#endif
-#ifdef EXC_MACHINE_HYDRAULICS_CYLINDER_LEAKAGE
 #define CYLINDER_LEAKAGE EXC_MACHINE_HYDRAULICS_CYLINDER_LEAKAGE
-#else
-#define CYLINDER_LEAKAGE 1.0e-14
-#endif
-#ifdef EXC_MACHINE_HYDRAULICS_PUMP_LEAKAGE
 #define PUMP_LEAKAGE EXC_MACHINE_HYDRAULICS_PUMP_LEAKAGE
-#else
-#define PUMP_LEAKAGE 1.0e-11
-#endif
-#ifdef EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LEAKAGE
 #define MOTOR_LEAKAGE EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LEAKAGE
-#else
-#define MOTOR_LEAKAGE 3.0e-12
-#endif
 
 /* Typical magnitudes of the states: the importer's error control (nominal) and the integrator's
  * absolute tolerance (relative tolerance times these). */
