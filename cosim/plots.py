@@ -103,12 +103,16 @@ def _save(figure, path: Path) -> Path:
     return path
 
 
-def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str) -> list[Path]:
+def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
+                kin: Kinematics | None = None, ground: tuple[np.ndarray, np.ndarray] | None = None) -> list[Path]:
     """The co-simulation's figures: tip path against the plan, cylinders against their references,
-    joint angles, pressures, pump, soil and payload."""
+    joint angles, pressures, pump, soil and payload; with phases, the machine at every phase's end."""
     directory.mkdir(parents=True, exist_ok=True)
     time = columns["time"]
-    return [
+    snapshots = []
+    if kin is not None and len(plan.phase_names) > 1:
+        snapshots.append(_snapshots(columns, plan, kin, ground, directory / "snapshots.png", title))
+    return snapshots + [
         _run_tip_path(columns, plan, directory / "tip_path_xz.png", title),
         _run_cylinders(columns, plan, directory / "cylinder_lengths.png", title),
         _run_joints(columns, directory / "joint_angles.png", title),
@@ -118,6 +122,36 @@ def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, tit
         _pump(columns, directory / "pump.png", title),
         _soil(columns, directory / "soil_payload.png", title),
     ]
+
+
+def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: str) -> Path:
+    """The machine as simulated at the start and at the end of every phase (the paper's Fig. 13),
+    in its attachment plane, with the ground."""
+    times = plan.keypoint_times
+    labels = ["start"] + list(plan.phase_names)
+    count = len(times)
+    cols = 4
+    figure, axes = plt.subplots((count + cols - 1) // cols, cols, figsize=(4 * cols, 3.2 * ((count + cols - 1) // cols)),
+                                squeeze=False)
+    joints = np.column_stack([columns[f"mechanics.joint.{j}"] for j in ("theta1", "theta2", "theta3", "a3", "theta4")])
+    for axis, t, label in zip(axes.flat, times, labels):
+        index = min(np.searchsorted(columns["time"], t - 1e-9), len(columns["time"]) - 1)
+        if ground is not None:
+            axis.fill_between(ground[0] * 1000.0, ground[1] * 1000.0, ground[1].min() * 1000.0 - 1000.0,
+                              color="burlywood", alpha=0.5, linewidth=0)
+        _draw_machine(axis, kin, joints[index], "0.15", None)
+        swing = np.degrees(joints[index, 0])
+        axis.set_title(f"t = {columns['time'][index]:.0f} s: {label} (swing {swing:.0f} deg)", fontsize="small")
+        axis.set_xlim(-500, 10000)
+        axis.set_ylim(-2500, 7000)
+        axis.set_aspect("equal")
+        axis.grid(True, alpha=0.3)
+        axis.set_xlabel("x in the attachment plane [mm]", fontsize="x-small")
+        axis.set_ylabel("z [mm]", fontsize="x-small")
+    for axis in list(axes.flat)[count:]:
+        axis.axis("off")
+    figure.suptitle(f"{title}: the machine at the end of each phase")
+    return _save(figure, path)
 
 
 def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:

@@ -9,12 +9,26 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .machine import ACTUATORS
+from .kinematics import default as default_kinematics
+from .machine import ACTUATORS, load_machine
 from .master import CoSimulation, RunResult, Settings, console_progress
 from .planning import Plan, plan_scenario
 from .results import output_directory, write_csv, write_json
 from .scenario import Scenario, load_scenario
 from .system import System, load_system
+
+
+def ground_profile(parameters: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """The mechanics' ground profile as the run sets it (flat at the machine file's height unless
+    given), for drawing."""
+    machine = load_machine()
+    x = [parameters.get(f"mechanics.soil.profile_x[{i}]", 0.0) for i in range(8)]
+    z = [parameters.get(f"mechanics.soil.profile_z[{i}]", machine["soil"]["ground_height"]) for i in range(8)]
+    count = 1
+    while count < 8 and x[count] > x[count - 1]:
+        count += 1
+    xs, zs = np.array(x[:count]), np.array(z[:count])
+    return np.concatenate([[-5.0], xs, [20.0]]), np.concatenate([[zs[0]], zs, [zs[-1]]])
 
 
 def parse_assignments(assignments: list[str]) -> dict[str, float]:
@@ -106,5 +120,5 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
     with output_directory(target) as staging:
         write_csv(staging / "timeseries.csv", columns)
         write_json(staging / "summary.json", report)
-        run_figures(columns, plan, staging / "figures", scenario.name)
+        run_figures(columns, plan, staging / "figures", scenario.name, default_kinematics(), ground_profile(parameters))
     return target, report
