@@ -215,9 +215,10 @@ class CoSimulation:
             instance.fmu.setupExperiment(startTime=plan.time[0])
             instance.fmu.enterInitializationMode()
         self._set_named(mechanics, {**pose, **self._parameters["mechanics"]})
-        instance_check = mechanics.fmu._functions["fmi2ExitInitializationMode"](mechanics.component)
-        mechanics.check("fmi2ExitInitializationMode", instance_check, plan.time[0])
-        forces = default_dynamics().holding_forces(plan.joints[0], 0.0)
+        status = mechanics.fmu._functions["fmi2ExitInitializationMode"](mechanics.component)
+        mechanics.check("fmi2ExitInitializationMode", status, plan.time[0])
+        payload = self._parameters["mechanics"].get("initial.payload", 0.0)
+        forces = default_dynamics().holding_forces(plan.joints[0], payload)
         tank = hydraulics.variables["tank.pressure"].start
         tank = float(self._parameters["hydraulics"].get("tank.pressure", tank))
         self._set_named(hydraulics, {**holding_pressures(forces, tank), **self._parameters["hydraulics"]})
@@ -243,8 +244,12 @@ class CoSimulation:
 
     def _reference_table(self) -> NDArray[np.float64]:
         """Positions and rates at the controller's sample instants (held after the plan's end)."""
-        sample = self.instances["controller"].variables["sample_time"].start
-        self.controller_multiple = max(1, int(round(float(sample) / self.settings.macro_step)))
+        sample = self._parameters["controller"].get("sample_time",
+                                                     float(self.instances["controller"].variables["sample_time"].start))
+        self.controller_multiple = int(round(sample / self.settings.macro_step))
+        if self.controller_multiple < 1 or abs(self.controller_multiple * self.settings.macro_step - sample) > 1e-9 * sample:
+            raise ParameterError(f"controller.sample_time = {sample:g} s must be a whole multiple of the macro step "
+                                 f"{self.settings.macro_step:g} s")
         period = self.controller_multiple * self.settings.macro_step
         count = int(np.ceil((self.plan.time[-1] - self.plan.time[0]) / period - 1e-9)) + 1
         times = self.plan.time[0] + period * np.arange(count + 1)

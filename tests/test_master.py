@@ -173,3 +173,15 @@ def test_excavator_run_bad_set_and_failure_write_nothing(tmp_path: Path):
     assert "mechanics: fmi2DoStep returned" in failed.stderr and "integrator steps" in failed.stderr
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["short.toml"]
+
+
+def test_controller_sample_time_follows_its_parameter(system, short_leveling):
+    """The master steps the controller at the sample time it is given, which must be a whole
+    multiple of the macro step."""
+    simulation = CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "controller.sample_time": 0.01})
+    try:
+        assert simulation.controller_multiple == 10
+    finally:
+        simulation.free()
+    with pytest.raises(ParameterError, match="whole multiple of the macro step"):
+        CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "controller.sample_time": 0.0025})
