@@ -185,3 +185,23 @@ def test_controller_sample_time_follows_its_parameter(system, short_leveling):
         simulation.free()
     with pytest.raises(ParameterError, match="whole multiple of the macro step"):
         CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "controller.sample_time": 0.0025})
+
+
+def test_leveling_meets_its_targets(system):
+    """The paper's leveling with the full hydraulic and multibody dynamics and the scenario's tuned
+    controller: max tip error <= 8 mm in x and <= 6 mm in z (the paper's kinematic simulation: 17
+    and 12 mm), the bucket skimming the ground."""
+    from cosim.planning import plan_scenario
+    from cosim.run import tip_errors
+
+    scenario = load_scenario(LEVELING)
+    plan = plan_scenario(scenario)
+    simulation = CoSimulation(system, plan, Settings(), scenario.parameters)
+    try:
+        result = simulation.run()
+    finally:
+        simulation.free()
+    errors = tip_errors(result, plan)
+    assert errors["max_x"] <= 8.0 and errors["max_z"] <= 6.0
+    assert result.time[-1] == pytest.approx(10.0)
+    assert np.max(result.columns["hydraulics.pump.pressure"]) < 343e5  # never at the relief
