@@ -2,9 +2,9 @@
 high-level calls (getReal/setReal with Python lists) that does the same Gauss-Seidel exchange, and
 the share of the FMUs' own doStep in it, all measured in one run.
 
-    .venv/bin/python bench/master.py [--repeats 3]
+    .venv/bin/python bench/master.py [--scenario scenarios/leveling.toml] [--repeats 3]
 
-Scenario: the leveling line (10 s at 1 ms macro steps), without soil.
+Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters.
 """
 from __future__ import annotations
 
@@ -19,20 +19,17 @@ from cosim.project import ROOT
 from cosim.scenario import load_scenario
 from cosim.system import load_system
 
-PARAMETERS = {"mechanics.soil.profile_z[0]": -5.0}
-
-
-def master_run(system, plan) -> float:
-    simulation = CoSimulation(system, plan, Settings(), PARAMETERS)
+def master_run(system, plan, parameters) -> float:
+    simulation = CoSimulation(system, plan, Settings(), parameters)
     try:
         return simulation.run().wall_time
     finally:
         simulation.free()
 
 
-def plain_loop(system, plan) -> tuple[float, float]:
-    """The same exchange with FMPy's list-based calls; returns (wall, time inside doStep)."""
-    simulation = CoSimulation(system, plan, Settings(), PARAMETERS)  # same initialisation
+def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
+    """The same exchange with FMPy's list-based calls; returns (wall, time inside each FMU's doStep)."""
+    simulation = CoSimulation(system, plan, Settings(), parameters)  # same initialisation
     try:
         fmus = {name: instance.fmu for name, instance in simulation.instances.items()}
         variables = {name: instance.variables for name, instance in simulation.instances.items()}
@@ -46,7 +43,7 @@ def plain_loop(system, plan) -> tuple[float, float]:
         table = simulation._references
         h, multiple = 1e-3, simulation.controller_multiple
         steps = int(round((plan.time[-1] - plan.time[0]) / h))
-        inside = 0.0
+        inside = dict.fromkeys(fmus, 0.0)
         started = time.perf_counter()
         for k in range(steps):
             t = k * h
@@ -63,7 +60,7 @@ def plain_loop(system, plan) -> tuple[float, float]:
                 else:
                     begin = time.perf_counter()
                     fmus[name].doStep(t, h)
-                inside += time.perf_counter() - begin
+                inside[name] += time.perf_counter() - begin
         return time.perf_counter() - started, inside
     finally:
         simulation.free()
@@ -71,21 +68,25 @@ def plain_loop(system, plan) -> tuple[float, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--scenario", default=str(ROOT / "scenarios" / "leveling.toml"))
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    scenario = load_scenario(ROOT / "scenarios" / "leveling.toml")
+    scenario = load_scenario(args.scenario)
     plan = plan_scenario(scenario)
     system = load_system()
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
-    master = min(master_run(system, plan) for _ in range(args.repeats))
-    plain, inside = min(plain_loop(system, plan) for _ in range(args.repeats))
-    print(f"leveling, {steps} macro steps of 1 ms, best of {args.repeats}")
+    duration = plan.time[-1] - plan.time[0]
+    master = min(master_run(system, plan, scenario.parameters) for _ in range(args.repeats))
+    plain, inside = min((plain_loop(system, plan, scenario.parameters) for _ in range(args.repeats)), key=lambda r: r[0])
+    fmus = sum(inside.values())
+    print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats}")
     print(f"  {'':<40}{'us/step':>10}{'ratio':>8}")
     print(f"  {'plain FMPy loop (lists, one value each)':<40}{plain / steps * 1e6:>10.1f}{1.0:>8.2f}")
     print(f"  {'cosim.master':<40}{master / steps * 1e6:>10.1f}{master / plain:>8.2f}")
-    print(f"  {'the FMUs own doStep (in the plain loop)':<40}{inside / steps * 1e6:>10.1f}{inside / plain:>8.2f}")
-    print(f"  master overhead beyond the FMUs' steps: {max(master - inside, 0.0) / steps * 1e6:.1f} us/step "
-          f"({max(master - inside, 0.0) / master:.0%} of its wall time); real-time factor {10.0 / master:.1f}")
+    for name, seconds in inside.items():
+        print(f"  {'  doStep of ' + name:<40}{seconds / steps * 1e6:>10.1f}{seconds / plain:>8.2f}")
+    print(f"  master overhead beyond the FMUs' steps: {max(master - fmus, 0.0) / steps * 1e6:.1f} us/step "
+          f"({max(master - fmus, 0.0) / master:.0%} of its wall time); real-time factor {duration / master:.1f}")
 
 
 if __name__ == "__main__":
