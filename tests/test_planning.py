@@ -215,7 +215,8 @@ def test_dig_cycle_phases_move_what_the_paper_says():
 
 def test_unreachable_phase_target_names_the_phase(tmp_path):
     """A phase whose pose cannot be reached is an error naming plan.phases[i] and the phase."""
-    text = DIG_CYCLE.read_text().replace("tip_mm = [5500.0, 0.0, 3000.0]", "tip_mm = [15500.0, 0.0, 3000.0]")
+    text = DIG_CYCLE.read_text().replace("tip_mm = [5500.0, 0.0, 2500.0]", "tip_mm = [15500.0, 0.0, 2500.0]")
+    assert "15500.0" in text
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(InputError, match=r"plan\.phases\[3\]: phase 'lift': its target is not reachable: reach"):

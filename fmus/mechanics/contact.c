@@ -8,14 +8,16 @@
 
 /* Stribeck friction (Armstrong-Helouvry; Simscape's translational friction): the force falls from
  * the breakaway level to the Coulomb level over the Stribeck velocity, plus viscous friction; the
- * tanh makes it pass smoothly through zero speed instead of jumping. */
+ * tanh makes it pass smoothly through zero speed instead of jumping, over a speed widened at high
+ * chamber pressures so that the seal never acts stiffer than max_damping. */
 double seal_friction(const friction_params *f, double velocity, double pressure_sum_gauge, double count)
 {
     double coulomb = f->coulomb_preload + f->coulomb_pressure_coeff * fmax(pressure_sum_gauge, 0.0);
     double breakaway = f->breakaway_ratio * coulomb;
     double ratio = velocity / f->stribeck_velocity;
     double level = coulomb + (breakaway - coulomb) * exp(-ratio * ratio);
-    return -count * (level * tanh(velocity / f->smoothing_velocity) + f->viscous * velocity);
+    double smoothing = fmax(f->smoothing_velocity, breakaway / f->max_damping);
+    return -count * (level * tanh(velocity / smoothing) + f->viscous * velocity);
 }
 
 /* Kelvin-Voigt contact that may push but never pull: the damper acts only while the sum stays

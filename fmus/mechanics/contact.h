@@ -14,6 +14,7 @@ typedef struct {
     double stribeck_velocity;      /* m/s */
     double viscous;                /* N s/m */
     double smoothing_velocity;     /* m/s: below it the friction force goes linearly through zero */
+    double max_damping;            /* N s/m: near zero speed the seal acts at most this stiffly */
 } friction_params;
 
 /* Friction force on the rod (opposing the velocity), for `count` cylinders in parallel. */
