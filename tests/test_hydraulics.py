@@ -14,7 +14,7 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import ROOT, Instance, Memory, fails, fmu_path, model_description
-from test_hydraulics_reference import CYLINDERS, SECTIONS, Loads, run_cs, valve_step_commands
+from test_hydraulics_reference import CYLINDERS, SECTIONS, run_cs, valve_step_commands
 
 DT = 1e-3
 BAR = 1e5
