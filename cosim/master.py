@@ -301,6 +301,7 @@ class CoSimulation:
                     for name in COUPLED]
         jacobi = settings.algorithm == "jacobi"
         extrapolate = settings.extrapolation
+        base, row_bytes = history.ctypes.data, 8 * width
         started = time.perf_counter()
         row = 0
         for k in range(steps + 1):
@@ -311,9 +312,10 @@ class CoSimulation:
                 row += 1
                 if progress is not None:
                     progress((t - t0) / max(t_end - t0, 1e-12))
+            address = base + k * row_bytes
             if k == steps:
                 for name in COUPLED:  # the last values, for the interface's energy
-                    self._exchange(exchanges[name], history, k, t, write=False)
+                    self._exchange(exchanges[name], history, address, k, t, write=False)
                 break
             if k > 0 and k % multiple == 0:
                 # the controller lags one sample: doStep(t - H, H) takes the sample at t from inputs at t
@@ -322,14 +324,14 @@ class CoSimulation:
                 controller.step(t - multiple * h, multiple * h)
             if jacobi:
                 for name in COUPLED:
-                    self._exchange(exchanges[name], history, k, t, write=False)
+                    self._exchange(exchanges[name], history, address, k, t, write=False)
                 for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], history, k, t, read=False, extrapolate=extrapolate)
+                    self._exchange(exchanges[name], history, address, k, t, read=False, extrapolate=extrapolate)
                     if do_step(component, t, h, 1) > 1:
                         instance.step(t, h)  # raises with the FMU's log
             else:
                 for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], history, k, t, extrapolate=extrapolate)
+                    self._exchange(exchanges[name], history, address, k, t, extrapolate=extrapolate)
                     if do_step(component, t, h, 1) > 1:
                         instance.step(t, h)
         wall = time.perf_counter() - started
@@ -352,10 +354,10 @@ class CoSimulation:
                  8 * link.offset, ctypes.addressof(link.values)) for link in self._links[target]]
 
     @staticmethod
-    def _exchange(exchanges: list[tuple], history: NDArray[np.float64], k: int, t: float, read: bool = True,
-                  write: bool = True, extrapolate: bool = False) -> None:
-        """Read the sources' outputs into row k of the history, and give them to the target from there."""
-        row = history.ctypes.data + 8 * k * history.shape[1]
+    def _exchange(exchanges: list[tuple], history: NDArray[np.float64], row: int, k: int, t: float,
+                  read: bool = True, write: bool = True, extrapolate: bool = False) -> None:
+        """Read the sources' outputs into row k of the history (at address row), and give them to the
+        target from there."""
         for link, get, source, source_refs, put, target, target_refs, n, offset, scratch in exchanges:
             if read and get(source, source_refs, n, row + offset) > 1:
                 link.source.get(link.source_refs, link.values, t)  # raises with the FMU's log
