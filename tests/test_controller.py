@@ -19,7 +19,7 @@ from fmu_helpers import ROOT, Instance, fails, fmu_path, model_description
 
 CHANNELS = ("swing", "boom", "arm", "tele", "bucket")
 CYLINDERS = CHANNELS[1:]
-GAIN_NAMES = ("ap", "bp", "cp", "ai", "ci", "ad", "kff", "tf")
+GAIN_NAMES = ("ap", "bp", "cp", "ai", "ci", "ad", "kff", "tf", "kff_negative_ratio")
 MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding="utf-8"))
 SAMPLE_TIME = MACHINE["controller"]["sample_time"]
 OVERLAP = MACHINE["hydraulics"]["spool_overlap"]
@@ -65,7 +65,8 @@ class Law:
         e = r - y                                                                         # (1)
         self.rate = lag * self.rate + (1.0 - lag) * (y - self.previous) / ts              # (2)
         v = ((g["ap"] + g["bp"] * (1.0 - sech(g["cp"] * e))) * e
-             + g["ai"] * sech(g["ci"] * e) * self.integral - g["ad"] * self.rate + g["kff"] * rdot)  # (3)
+             + g["ai"] * sech(g["ci"] * e) * self.integral - g["ad"] * self.rate
+             + g["kff"] * (g["kff_negative_ratio"] if rdot < 0.0 else 1.0) * rdot)          # (3)
         u = min(1.0, max(-1.0, compensated(v, self.overlap, self.ramp)))                 # (4)
         if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0)):
             self.integral += ts * e                                                       # (5)
@@ -82,7 +83,7 @@ def law(gains: dict[str, float], r, rdot, y, **settings) -> np.ndarray:
 def machine_gains(channel: str) -> dict[str, float]:
     seed = MACHINE["controller"]["swing" if channel == "swing" else "cylinder"]
     return {**{k: seed[k] for k in ("ap", "bp", "cp", "ai", "ad")}, "ci": seed["cp"], "kff": 0.0,
-            "tf": MACHINE["controller"]["derivative_filter_time"]}
+            "tf": MACHINE["controller"]["derivative_filter_time"], "kff_negative_ratio": 1.0}
 
 
 def gains_of(inst: Instance, channel: str) -> dict[str, float]:
@@ -296,6 +297,18 @@ def test_velocity_feedforward_per_unit_rate():
     proportional_only(inst, "swing", ap=0.0)
     assert one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=0.1) == 0.0, "kff = 0 disables it"
     inst.free()
+
+
+def test_feedforward_for_negative_rates_takes_its_ratio():
+    """For a negative reference rate the feedforward is kff * kff_negative_ratio * rate; positive
+    rates keep kff."""
+    for rate, expected in ((-0.1, -0.3 * 2.0 * 0.1), (0.1, 2.0 * 0.1)):
+        inst = Instance()
+        proportional_only(inst, "swing", ap=0.0)
+        inst.set_named({"swing.kff": 2.0, "swing.kff_negative_ratio": 0.3})
+        u = one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=rate)
+        assert u == pytest.approx(np.sign(expected) * (OVERLAP + (1.0 - OVERLAP) * abs(expected)), abs=TOL)
+        inst.free()
 
 
 @pytest.mark.parametrize("tf", [0.0, 0.02])

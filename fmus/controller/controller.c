@@ -21,8 +21,11 @@
  *      the measured rate through the first-order filter tf*d' + d = y' (backward Euler; tf = 0 is
  *      the plain backward difference). On the measurement, not the error, so that a reference step
  *      gives no derivative kick.
- *  (3) v_k = kp(e_k)*e_k + ki(e_k)*I_k - ad*d_k + kff*rdot_k
- *      kff: velocity feedforward in command per (m/s) or per (rad/s); 0 disables it.
+ *  (3) v_k = kp(e_k)*e_k + ki(e_k)*I_k - ad*d_k + kff_k*rdot_k,
+ *      kff_k = kff for rdot_k >= 0, kff*kff_negative_ratio for rdot_k < 0
+ *      kff: velocity feedforward in command per (m/s) or per (rad/s); 0 disables it. The ratio
+ *      lets a retracting cylinder, whose load often overruns it so that the meter-out edge sets
+ *      its speed, take another gain than the extending one.
  *  (4) u_k = clamp(w(v_k), -1, 1), with the dead-band compensation
  *          w(v) = sign(v)*(s + (1 - s)*|v|)        for |v| >= b,
  *          w(v) = v*(s + (1 - s)*b)/b              for |v| < b   (b > 0; b = 0: w(0) = 0)
@@ -59,7 +62,7 @@ typedef struct {
     /* output */
     double command;           /* u: valve command, 1 */
     /* parameters */
-    double ap, bp, cp, ai, ci, ad, kff, tf;
+    double ap, bp, cp, ai, ci, ad, kff, tf, kff_negative_ratio;
     /* discrete states */
     double integral;          /* I_k */
     double rate_estimate;     /* d_{k-1}, then d_k */
@@ -108,10 +111,11 @@ static void sample(channel *ch, const controller *c)
     const double lag = ch->tf / (ch->tf + sample_time);
     const double kp = ch->ap + ch->bp * (1.0 - sech(ch->cp * error));
     const double ki = ch->ai * sech(ch->ci * error);
-    double unsaturated;
+    double unsaturated, feedforward;
     int winding_up;
     ch->rate_estimate = lag * ch->rate_estimate + (1.0 - lag) * (ch->measured - ch->previous_measured) / sample_time;
-    unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + ch->kff * ch->reference_rate;
+    feedforward = ch->kff * (ch->reference_rate < 0.0 ? ch->kff_negative_ratio : 1.0) * ch->reference_rate;
+    unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + feedforward;
     ch->command = clamp_to_unit(compensate_dead_band(unsaturated, c->spool_overlap, c->spool_overlap_ramp));
     winding_up = (unsaturated > 1.0 && error > 0.0) || (unsaturated < -1.0 && error < 0.0);
     if (!winding_up) {
@@ -173,6 +177,7 @@ enum {
     AD,
     KFF,
     TF,
+    KFF_NEGATIVE_RATIO,
     CHANNEL_VARIABLE_COUNT
 };
 enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIABLE_COUNT };
@@ -229,7 +234,8 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
          .depends_on = FMU_DEPENDS_ON(VR(ch, REFERENCE), VR(ch, REFERENCE_RATE), VR(ch, MEASURED)), \
          .initially_depends_on = FMU_DEPENDS_ON(VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, VR(ch, REFERENCE), \
                                                 VR(ch, REFERENCE_RATE), VR(ch, MEASURED), VR(ch, AP), \
-                                                VR(ch, BP), VR(ch, CP), VR(ch, KFF))},              \
+                                                VR(ch, BP), VR(ch, CP), VR(ch, KFF),                \
+                                                VR(ch, KFF_NEGATIVE_RATIO))},                       \
     [VR(ch, AP)] = GAIN(channel_name ".ap", "kp(e) = ap + bp*(1 - sech(cp*e)): proportional gain at zero error", \
                         U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AP, MEMBER(ch, ap)),     \
     [VR(ch, BP)] = GAIN(channel_name ".bp", "kp(e) = ap + bp*(1 - sech(cp*e)): added proportional gain at large error", \
@@ -248,7 +254,10 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
                          U##_TIME_PER_POSITION, 0.0, MEMBER(ch, kff)),                              \
     [VR(ch, TF)] = GAIN(channel_name ".tf", "time constant of the first-order filter on the measured rate", \
                         "s", EXC_MACHINE_CONTROLLER_DERIVATIVE_FILTER_TIME,        \
-                        MEMBER(ch, tf))
+                        MEMBER(ch, tf)),                                                            \
+    [VR(ch, KFF_NEGATIVE_RATIO)] = GAIN(channel_name ".kff_negative_ratio",                                 \
+                                        "feedforward gain for negative reference rates, as a fraction of kff", \
+                                        "1", 1.0, MEMBER(ch, kff_negative_ratio))
 
 static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_SAMPLE_TIME] = {.name = "sample_time",
@@ -291,7 +300,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(controller),
-    .data_version = 1,
+    .data_version = 2,
     .default_experiment = {.start_time = 0.0,
                            .stop_time = 10.0,
                            .tolerance = 1e-6,
