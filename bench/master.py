@@ -12,6 +12,7 @@ import argparse
 import time
 
 
+from cosim.machine import ACTUATORS
 from cosim.master import CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
@@ -38,7 +39,7 @@ def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
                 (c.start_component, variables[c.start_component][c.start_variable].valueReference,
                  variables[c.end_component][c.end_variable].valueReference))
         references = [variables["controller"][f"{a}.{kind}"].valueReference
-                      for kind in ("reference", "reference_rate") for a in ("swing", "boom", "arm", "tele", "bucket")]
+                      for kind in ("reference", "reference_rate") for a in ACTUATORS]
         table = simulation._references
         h, multiple = 1e-3, simulation.controller_multiple
         steps = int(round((plan.time[-1] - plan.time[0]) / h))

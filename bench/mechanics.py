@@ -21,9 +21,9 @@ from fmpy.fmi2 import FMU2Slave
 
 from cosim.dynamics import default as dynamics
 from cosim import kinematics as kin
+from cosim.machine import CYLINDERS
 
 FMUS = Path(__file__).resolve().parent.parent / "build" / "fmus"
-CYLINDERS = ("boom", "arm", "tele", "bucket")
 STEP = 1e-3
 
 

@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+from .machine import ACTUATORS
 from .project import ROOT, build_dir
 from .schema import InputError
 
@@ -66,7 +67,7 @@ def _plan(scenario_file: Path, out: Path | None) -> int:
             "tele_length_m": scenario.plan.tele_length,
             "sample_time_s": scenario.plan.sample_time,
             "samples": len(plan.time),
-            "smallest_stroke_margin": dict(zip(("swing", "boom", "arm", "tele", "bucket"), plan.stroke_margin.tolist())),
+            "smallest_stroke_margin": dict(zip(ACTUATORS, plan.stroke_margin.tolist())),
             "units": {name: planning.column_units(name) for name in columns},
         })
         plots.plan_figures(plan, kin, staging / "figures", scenario.name)
@@ -75,8 +76,6 @@ def _plan(scenario_file: Path, out: Path | None) -> int:
 
 
 def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
-    from .machine import ACTUATORS
-
     lo = plan.actuators.min(axis=0)
     hi = plan.actuators.max(axis=0)
     print(f"{name}: {len(plan.time)} samples over {plan.time[-1] - plan.time[0]:.2f} s, planned in {seconds:.2f} s")

@@ -199,30 +199,28 @@ def _run_joints(columns, path: Path, title: str) -> Path:
 
 
 def _pump(columns, path: Path, title: str) -> Path:
-    figure, (flow, power) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    flow.plot(columns["time"], columns["hydraulics.pump.flow"] * 60000.0)
-    flow.set_ylabel("pump flow [L/min]")
-    power.plot(columns["time"], columns["hydraulics.pump.power"] / 1000.0, color="tab:orange")
-    power.set_ylabel("pump power [kW]")
-    power.set_xlabel("time [s]")
-    for axis in (flow, power):
-        axis.grid(True, alpha=0.3)
-    flow.set_title(f"{title}: pump")
-    return _save(figure, path)
+    return _stacked(columns, [("pump flow [L/min]", [("hydraulics.pump.flow", 60000.0, None)]),
+                              ("pump power [kW]", [("hydraulics.pump.power", 1e-3, None)])], path, f"{title}: pump")
 
 
 def _soil(columns, path: Path, title: str) -> Path:
-    figure, (force, payload) = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for axis_name in ("x", "z"):
-        force.plot(columns["time"], columns[f"mechanics.soil.force_{axis_name}"] / 1000.0, label=f"force {axis_name}")
-    force.set_ylabel("soil force [kN]")
-    force.legend(fontsize="small")
-    payload.plot(columns["time"], columns["mechanics.payload.mass"], color="saddlebrown")
-    payload.set_ylabel("payload [kg]")
-    payload.set_xlabel("time [s]")
-    for axis in (force, payload):
+    forces = [(f"mechanics.soil.force_{axis}", 1e-3, f"force {axis}") for axis in ("x", "z")]
+    return _stacked(columns, [("soil force [kN]", forces), ("payload [kg]", [("mechanics.payload.mass", 1.0, None)])],
+                    path, f"{title}: soil force on the tip and payload")
+
+
+def _stacked(columns, panels, path: Path, title: str) -> Path:
+    """Panels over a shared time axis; each panel: (y label, [(column, scale, legend label or None)])."""
+    figure, axes = plt.subplots(len(panels), 1, figsize=(8, 2.5 * len(panels)), sharex=True)
+    for axis, (ylabel, curves) in zip(axes, panels):
+        for column, scale, label in curves:
+            axis.plot(columns["time"], columns[column] * scale, label=label)
+        if any(label for _, _, label in curves):
+            axis.legend(fontsize="small")
+        axis.set_ylabel(ylabel)
         axis.grid(True, alpha=0.3)
-    force.set_title(f"{title}: soil force on the tip and payload")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(title)
     return _save(figure, path)
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .machine import ACTUATORS
 from .schema import Checker, InputError, Number, NumberMap, Table, TableList, Text
 
 PITCH_MODES = ("optimal", "keypoints")
@@ -178,7 +179,7 @@ def _phases(path: Path, plan: dict) -> tuple[Phase, ...]:
         targets = {}
         for key, (unit, _, _) in ACTUATOR_TARGETS.items():
             if entry[key] is not None:
-                actuator = ("swing", "boom", "arm", "tele", "bucket").index(key.split("_")[0])
+                actuator = ACTUATORS.index(key.split("_")[0])
                 targets[actuator] = float(np.radians(entry[key]) if unit == "deg" else entry[key] / 1000.0)
         tip = None if entry["tip_mm"] is None else np.asarray(entry["tip_mm"]) / 1000.0
         pitch = None if entry["pitch_deg"] is None else float(np.radians(entry["pitch_deg"]))
