@@ -7,9 +7,7 @@ All attachment geometry lives in the (x, z) plane that contains the swing axis.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -17,12 +15,6 @@ import numpy as np
 
 N_JOINTS = 5  # q = (theta1, theta2, theta3, a3, theta4)
 N_POSE = 4  # pose = (x, y, z, pitch)
-
-
-def load_machine_dict(path: str | Path) -> dict[str, Any]:
-    """Parse machine.toml; the Twin itself only takes the parsed dict."""
-    with open(path, "rb") as f:
-        return tomllib.load(f)
 
 
 def _rot(angle: Any, p: Any) -> Any:
