@@ -28,6 +28,7 @@ from .system import System
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 COUPLED = ("hydraulics", "mechanics")  # stepped every macro step, in this order for Gauss-Seidel
 ALGORITHMS = ("gauss-seidel", "jacobi")
+REFERENCE_SIGNALS = ("reference", "reference_rate", "reference_acceleration", "reference_jerk")  # from the plan
 
 
 class CoSimulationError(RuntimeError):
@@ -225,14 +226,16 @@ class CoSimulation:
         self._set_named(controller, self._parameters["controller"])
         # the motion the others start from, and the controller's first references
         self._copy_connected("mechanics", plan.time[0])
-        self._reference_refs = controller.references([f"{a}.reference" for a in ACTUATORS]
-                                                     + [f"{a}.reference_rate" for a in ACTUATORS])
+        self._reference_refs = controller.references([f"{a}.{signal}" for signal in REFERENCE_SIGNALS
+                                                      for a in ACTUATORS])
         self._references = self._reference_table()
-        self._reference_values = (ctypes.c_double * 10)()
+        self._reference_values = (ctypes.c_double * len(self._reference_refs))()
         self._set_references(0)
-        for name in ("hydraulics", "controller"):
-            status = instances[name].fmu._functions["fmi2ExitInitializationMode"](instances[name].component)
-            instances[name].check("fmi2ExitInitializationMode", status, plan.time[0])
+        status = hydraulics.fmu._functions["fmi2ExitInitializationMode"](hydraulics.component)
+        hydraulics.check("fmi2ExitInitializationMode", status, plan.time[0])
+        self._copy_connected("hydraulics", plan.time[0])  # the controller's first sample sees the holding pressures
+        status = controller.fmu._functions["fmi2ExitInitializationMode"](controller.component)
+        controller.check("fmi2ExitInitializationMode", status, plan.time[0])
 
     def _copy_connected(self, source: str, time_s: float) -> None:
         for c in self.system.connections:
@@ -243,7 +246,9 @@ class CoSimulation:
                                                     values, time_s)
 
     def _reference_table(self) -> NDArray[np.float64]:
-        """Positions and rates at the controller's sample instants (held after the plan's end)."""
+        """Positions, rates, accelerations and jerks at the controller's sample instants (held after
+        the plan's end). The last two by differentiating the planned rates on the plan's grid
+        (second-order central differences), where they are smooth."""
         sample = self._parameters["controller"].get("sample_time",
                                                      float(self.instances["controller"].variables["sample_time"].start))
         self.controller_multiple = int(round(sample / self.settings.macro_step))
@@ -253,13 +258,18 @@ class CoSimulation:
         period = self.controller_multiple * self.settings.macro_step
         count = int(np.ceil((self.plan.time[-1] - self.plan.time[0]) / period - 1e-9)) + 1
         times = self.plan.time[0] + period * np.arange(count + 1)
-        columns = [np.interp(times, self.plan.time, self.plan.actuators[:, i]) for i in range(5)]
-        columns += [np.interp(times, self.plan.time, self.plan.actuator_rates[:, i]) for i in range(5)]
-        return np.ascontiguousarray(np.column_stack(columns))
+        accelerations = np.gradient(self.plan.actuator_rates, self.plan.time, axis=0)
+        jerks = np.gradient(accelerations, self.plan.time, axis=0)
+        columns = [np.interp(times, self.plan.time, signal[:, i])
+                   for signal in (self.plan.actuators, self.plan.actuator_rates, accelerations, jerks)
+                   for i in range(len(ACTUATORS))]
+        table = np.column_stack(columns)
+        table[times > self.plan.time[-1], len(ACTUATORS):] = 0.0  # at rest after the plan
+        return np.ascontiguousarray(table)
 
     def _set_references(self, sample: int) -> None:
         row = self._references[min(sample, len(self._references) - 1)]
-        ctypes.memmove(self._reference_values, row.ctypes.data, 10 * 8)
+        ctypes.memmove(self._reference_values, row.ctypes.data, row.nbytes)
         self.instances["controller"].set(self._reference_refs, self._reference_values, 0.0)
 
     def _make_links(self) -> dict[str, list[Link]]:

@@ -19,13 +19,23 @@ from fmu_helpers import ROOT, Instance, fails, fmu_path, model_description
 
 CHANNELS = ("swing", "boom", "arm", "tele", "bucket")
 CYLINDERS = CHANNELS[1:]
-GAIN_NAMES = ("ap", "bp", "cp", "ai", "ci", "ad", "kff", "tf", "kff_negative_ratio")
+GAIN_NAMES = ("ap", "bp", "cp", "ai", "ci", "ad", "kff", "tf", "kff_negative_ratio", "kpl", "tpl",
+              "kff_acceleration", "kff_jerk")
 MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding="utf-8"))
 SAMPLE_TIME = MACHINE["controller"]["sample_time"]
 OVERLAP = MACHINE["hydraulics"]["spool_overlap"]
 RAMP = MACHINE["controller"]["spool_overlap_ramp"]
 MACRO_STEP = 1e-3
 TOL = 1e-12
+TANK = MACHINE["hydraulics"]["tank_pressure_bar"] * 1e5
+
+
+def area_ratio(channel: str) -> float:
+    """alpha = rod-side / cap-side area (1 for the swing motor)."""
+    if channel == "swing":
+        return 1.0
+    c = MACHINE["cylinders"][channel]
+    return 1.0 - (c["rod"] / c["bore"]) ** 2
 
 
 def measured(channel: str) -> str:
@@ -53,37 +63,54 @@ class Law:
     """The law one sample at a time: sample(r_k, rdot_k, y_k) -> u_k."""
 
     def __init__(self, gains: dict[str, float], sample_time: float = SAMPLE_TIME, overlap: float = OVERLAP,
-                 ramp: float = RAMP):
-        self.g, self.ts, self.overlap, self.ramp = gains, sample_time, overlap, ramp
+                 ramp: float = RAMP, alpha: float = 1.0):
+        self.g, self.ts, self.overlap, self.ramp, self.alpha = gains, sample_time, overlap, ramp, alpha
         self.integral, self.rate, self.previous = 0.0, 0.0, None
+        self.highpass, self.previous_load = 0.0, None
 
-    def sample(self, r: float, rdot: float, y: float) -> float:
+    def sample(self, r: float, rdot: float, y: float, rddot: float = 0.0, rdddot: float = 0.0,
+               pa: float = TANK, pb: float = TANK) -> float:
         g, ts = self.g, self.ts
+        load = pa - self.alpha * pb
         if self.previous is None:
-            self.previous = y                                                             # y_{-1} = y_0
+            self.previous, self.previous_load = y, load                                  # y_{-1} = y_0, pL_{-1} = pL_0
         lag = g["tf"] / (g["tf"] + ts)
         e = r - y                                                                         # (1)
         self.rate = lag * self.rate + (1.0 - lag) * (y - self.previous) / ts              # (2)
+        planned = rdot + g["kff_acceleration"] * rddot + g["kff_jerk"] * rdddot
+        self.highpass = g["tpl"] / (g["tpl"] + ts) * (self.highpass + load - self.previous_load)
         v = ((g["ap"] + g["bp"] * (1.0 - sech(g["cp"] * e))) * e
              + g["ai"] * sech(g["ci"] * e) * self.integral - g["ad"] * self.rate
-             + g["kff"] * (g["kff_negative_ratio"] if rdot < 0.0 else 1.0) * rdot)          # (3)
+             + g["kff"] * (g["kff_negative_ratio"] if planned < 0.0 else 1.0) * planned
+             - g["kpl"] * self.highpass)                                                  # (3)
         u = min(1.0, max(-1.0, compensated(v, self.overlap, self.ramp)))                 # (4)
         if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0)):
             self.integral += ts * e                                                       # (5)
-        self.previous = y
+        self.previous, self.previous_load = y, load
         return u
 
 
-def law(gains: dict[str, float], r, rdot, y, **settings) -> np.ndarray:
-    """u_k for inputs r[k], rdot[k], y[k] at samples k = 0, 1, ..."""
+def law(gains: dict[str, float], r, rdot, y, rddot=None, rdddot=None, pa=None, pb=None, **settings) -> np.ndarray:
+    """u_k for inputs r[k], rdot[k], y[k] (and the optional ones) at samples k = 0, 1, ..."""
     stepper = Law(gains, **settings)
-    return np.array([stepper.sample(a, b, c) for a, b, c in zip(r, rdot, y)])
+    n = len(r)
+    extra = [np.zeros(n) if rddot is None else rddot, np.zeros(n) if rdddot is None else rdddot,
+             np.full(n, TANK) if pa is None else pa, np.full(n, TANK) if pb is None else pb]
+    return np.array([stepper.sample(*values) for values in zip(r, rdot, y, *extra)])
+
+
+def signal_law(gains: dict[str, float], channel: str, s: dict[str, np.ndarray]) -> np.ndarray:
+    """The law over the signals of signals()."""
+    return law(gains, s[f"{channel}.reference"], s[f"{channel}.reference_rate"], s[measured(channel)],
+               s[f"{channel}.reference_acceleration"], s[f"{channel}.reference_jerk"],
+               s[f"{channel}.pA"], s[f"{channel}.pB"], alpha=area_ratio(channel))
 
 
 def machine_gains(channel: str) -> dict[str, float]:
     seed = MACHINE["controller"]["swing" if channel == "swing" else "cylinder"]
     return {**{k: seed[k] for k in ("ap", "bp", "cp", "ai", "ad")}, "ci": seed["cp"], "kff": 0.0,
-            "tf": MACHINE["controller"]["derivative_filter_time"], "kff_negative_ratio": 1.0}
+            "tf": MACHINE["controller"]["derivative_filter_time"], "kff_negative_ratio": 1.0, "kpl": 0.0,
+            "tpl": MACHINE["controller"]["pressure_feedback_time"], "kff_acceleration": 0.0, "kff_jerk": 0.0}
 
 
 def gains_of(inst: Instance, channel: str) -> dict[str, float]:
@@ -98,7 +125,11 @@ def signals(channel: str, t: np.ndarray) -> dict[str, np.ndarray]:
     return {
         f"{channel}.reference": base + scale * (0.05 * np.sin(3.0 * t) + 0.05 * (t > 0.1)),
         f"{channel}.reference_rate": scale * 0.15 * np.cos(3.0 * t),
+        f"{channel}.reference_acceleration": scale * -0.45 * np.sin(3.0 * t),
+        f"{channel}.reference_jerk": scale * -1.35 * np.cos(3.0 * t),
         measured(channel): base + scale * (0.045 * np.sin(3.0 * t - 0.4) + 0.002 * np.sin(157.0 * t)),
+        f"{channel}.pA": 120e5 + 40e5 * np.sin(11.0 * t),
+        f"{channel}.pB": 30e5 + 20e5 * np.cos(7.0 * t) + 50e5 * (t > 0.3),
     }
 
 
@@ -125,8 +156,7 @@ def expected_cs(gains, channel: str, n_steps: int, h: float = MACRO_STEP) -> np.
     per_sample = int(round(SAMPLE_TIME / h))
     samples = n_steps // per_sample + 1
     t_inputs = np.array([0.0] + [k * SAMPLE_TIME - h for k in range(1, samples)])
-    s = signals(channel, t_inputs)
-    u = law(gains, s[f"{channel}.reference"], s[f"{channel}.reference_rate"], s[measured(channel)])
+    u = signal_law(gains, channel, signals(channel, t_inputs))
     return np.array([u[(n + 1) // per_sample] for n in range(n_steps)])
 
 
@@ -138,7 +168,9 @@ def test_interface_matches_the_contract():
     v = {x.name: x for x in md.modelVariables}
     for a in CHANNELS:
         unit = "rad" if a == "swing" else "m"
-        for name, u in ((f"{a}.reference", unit), (f"{a}.reference_rate", f"{unit}/s"), (measured(a), unit)):
+        for name, u in ((f"{a}.reference", unit), (f"{a}.reference_rate", f"{unit}/s"),
+                        (f"{a}.reference_acceleration", f"{unit}/s2"), (f"{a}.reference_jerk", f"{unit}/s3"),
+                        (measured(a), unit), (f"{a}.pA", "Pa"), (f"{a}.pB", "Pa")):
             assert v[name].causality == "input" and v[name].unit == u, name
         command = v[f"{a}.command"]
         assert (command.causality, command.variability, command.unit) == ("output", "discrete", "1")
@@ -193,7 +225,8 @@ def test_xml_and_the_binary_variable_table_agree():
 @pytest.mark.parametrize("channel", CHANNELS)
 def test_cs_commands_equal_the_documented_law(channel):
     inst = Instance()
-    inst.set_named({f"{channel}.kff": 1.5})
+    inst.set_named({f"{channel}.kff": 1.5, f"{channel}.kff_negative_ratio": 0.6, f"{channel}.kff_acceleration": 0.05,
+                    f"{channel}.kff_jerk": 0.01, f"{channel}.kpl": 2e-9, f"{channel}.tpl": 0.2})
     n = 600
     u = run_cs(inst, channel, n)
     expected = expected_cs(gains_of(inst, channel), channel, n)
@@ -206,6 +239,7 @@ def test_cs_commands_equal_the_documented_law(channel):
 def test_me_commands_equal_the_documented_law():
     channel = "arm"
     inst = Instance(kind="ME")
+    inst.set_named({f"{channel}.kff": 1.2, f"{channel}.kff_acceleration": 0.1, f"{channel}.kpl": 5e-9})
     inst.start(**inputs_at(channel, 0.0))
     assert inst.event_info[4] and inst.event_info[5] == pytest.approx(SAMPLE_TIME, abs=1e-15)
     vr_in = inst.vr(*inputs_at(channel, 0.0))
@@ -224,9 +258,7 @@ def test_me_commands_equal_the_documented_law():
         assert next_event == pytest.approx(t + SAMPLE_TIME, abs=1e-12)
         times.append(t)
         u.append(inst.fmu.getReal(vr_out)[0])
-    s = signals(channel, np.array(times))
-    expected = law(gains_of(inst, channel), s[f"{channel}.reference"], s[f"{channel}.reference_rate"],
-                   s[measured(channel)])
+    expected = signal_law(gains_of(inst, channel), channel, signals(channel, np.array(times)))
     np.testing.assert_allclose(u, expected, rtol=0, atol=TOL)
     inst.free()
 
@@ -308,6 +340,52 @@ def test_feedforward_for_negative_rates_takes_its_ratio():
         inst.set_named({"swing.kff": 2.0, "swing.kff_negative_ratio": 0.3})
         u = one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=rate)
         assert u == pytest.approx(np.sign(expected) * (OVERLAP + (1.0 - OVERLAP) * abs(expected)), abs=TOL)
+        inst.free()
+
+
+def test_acceleration_and_jerk_feedforward_scale_with_kff():
+    """f = rdot + kff_acceleration*rddot + kff_jerk*rdddot, and kff_negative_ratio follows the sign
+    of f, not of rdot alone."""
+    cases = ((0.1, 0.5, 2.0, 0.1 + 0.2 * 0.5 + 0.03 * 2.0), (0.05, -1.0, 0.0, 0.05 - 0.2))
+    for rate, acceleration, jerk, planned in cases:
+        inst = Instance()
+        proportional_only(inst, "arm", ap=0.0)
+        inst.set_named({"arm.kff": 2.0, "arm.kff_negative_ratio": 0.4, "arm.kff_acceleration": 0.2, "arm.kff_jerk": 0.03})
+        base = mid_stroke("arm")
+        u = one_sample(inst, "arm", reference=base, length=base, reference_rate=rate,
+                       reference_acceleration=acceleration, reference_jerk=jerk)
+        v = 2.0 * (0.4 if planned < 0.0 else 1.0) * planned
+        assert u == pytest.approx(math.copysign(OVERLAP + (1.0 - OVERLAP) * abs(v), v), abs=TOL)
+        inst.free()
+
+
+@pytest.mark.parametrize("channel", ["swing", "boom"])
+def test_load_pressure_feedback_passes_changes_and_not_the_steady_pressure(channel):
+    """Only the changes of pL = pA - alpha*pB pass the high-pass filter: the holding pressure at the
+    start gives no command, a step of pL gives -kpl*c^k*step at the k-th sample after it
+    (c = tpl/(tpl + Ts)), and a step of pB by dpA/alpha leaves the command at zero."""
+    kpl, tpl, step = 1e-8, 0.05, 20e5
+    c = tpl / (tpl + SAMPLE_TIME)
+    alpha = area_ratio(channel)
+    base = 0.0 if channel == "swing" else mid_stroke(channel)
+    position = "swing.angle" if channel == "swing" else f"{channel}.length"
+    for pressure_b_step, expected_scale in ((0.0, 1.0), (step / alpha, 0.0)):
+        inst = Instance()
+        proportional_only(inst, channel, ap=0.0)
+        inst.set_named({f"{channel}.kpl": kpl, f"{channel}.tpl": tpl, "spool_overlap": 0.0, "spool_overlap_ramp": 0.0})
+        inst.start(**{f"{channel}_reference": base, position.replace(".", "_"): base,
+                      f"{channel}_pA": 150e5, f"{channel}_pB": 40e5})
+        assert inst.get(f"{channel}.command")[0] == 0.0, "the steady holding pressure gives no command"
+        vr = inst.vr(f"{channel}.pA", f"{channel}.pB", f"{channel}.command")
+        inst.fmu.setReal(vr[:2], [150e5 + step, 40e5 + pressure_b_step])
+        per_sample = int(round(SAMPLE_TIME / MACRO_STEP))
+        commands = []
+        for n in range(6 * per_sample):
+            inst.fmu.doStep(n * MACRO_STEP, MACRO_STEP)
+            if (n + 1) % per_sample == 0:
+                commands.append(inst.fmu.getReal(vr[2:])[0])
+        expected = [-expected_scale * kpl * step * c ** k for k in range(1, 7)]
+        np.testing.assert_allclose(commands, expected, rtol=1e-9, atol=1e-12)
         inst.free()
 
 

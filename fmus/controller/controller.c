@@ -14,18 +14,32 @@
  * extends the cylinder or turns the swing towards positive angles.
  *
  * Discrete-time update at sample k, time t_k = t_0 + k*Ts (t_0: start time, Ts: sample_time), with
- * r_k, rdot_k, y_k the reference, reference_rate and measurement at t_k:
+ * r_k, rdot_k, rddot_k, rdddot_k, y_k the reference, its rate, acceleration and jerk, and the
+ * measurement at t_k:
  *
  *  (1) e_k = r_k - y_k
  *  (2) d_k = a*d_{k-1} + (1 - a)*(y_k - y_{k-1})/Ts,  a = tf/(tf + Ts)
  *      the measured rate through the first-order filter tf*d' + d = y' (backward Euler; tf = 0 is
  *      the plain backward difference). On the measurement, not the error, so that a reference step
  *      gives no derivative kick.
- *  (3) v_k = kp(e_k)*e_k + ki(e_k)*I_k - ad*d_k + kff_k*rdot_k,
- *      kff_k = kff for rdot_k >= 0, kff*kff_negative_ratio for rdot_k < 0
+ *  (3) v_k = kp(e_k)*e_k + ki(e_k)*I_k - ad*d_k + kff_k*f_k - kpl*h_k,
+ *      f_k = rdot_k + kff_acceleration*rddot_k + kff_jerk*rdddot_k
+ *      kff_k = kff for f_k >= 0, kff*kff_negative_ratio for f_k < 0
  *      kff: velocity feedforward in command per (m/s) or per (rad/s); 0 disables it. The ratio
  *      lets a retracting cylinder, whose load often overruns it so that the meter-out edge sets
- *      its speed, take another gain than the extending one.
+ *      its speed, take another gain than the extending one. The planned acceleration and jerk
+ *      terms invert the flow-driven actuator's second-order lag: with the valve a flow source
+ *      feeding an inertia J through oil of stiffness K, the flow that moves the load at the planned
+ *      rate also has to cover the leakage at the accelerating pressure (~ rddot) and the
+ *      compression of the oil as that pressure builds (~ rdddot): kff_acceleration = 2 zeta/w and
+ *      kff_jerk = 1/w^2 of the loaded mode (Merritt, Hydraulic Control Systems, 1967).
+ *      h_k = c*(h_{k-1} + pL_k - pL_{k-1}),  c = tpl/(tpl + Ts),  pL = pA - alpha*pB
+ *      dynamic load-pressure feedback (Merritt, Hydraulic Control Systems, 1967): the
+ *      load pressure (alpha = rod-side / cap-side area, 1 for the swing motor) through a
+ *      first-order high-pass filter of time constant tpl. The post-compensated valve is a flow
+ *      source that adds no damping to the oil-spring/load mode; bleeding off flow in proportion to
+ *      the load pressure's changes does, while the steady load pressure (holding, inertia during a
+ *      long ramp) passes without effect. kpl = 0 disables it.
  *  (4) u_k = clamp(w(v_k), -1, 1), with the dead-band compensation
  *          w(v) = sign(v)*(s + (1 - s)*|v|)        for |v| >= b,
  *          w(v) = v*(s + (1 - s)*b)/b              for |v| < b   (b > 0; b = 0: w(0) = 0)
@@ -39,7 +53,8 @@
  *      conditional integration).
  *  (6) u_k is held on [t_k, t_{k+1}).
  *
- * Start: at t_0 (fmi2ExitInitializationMode) I_0 = 0, d_{-1} = 0, y_{-1} = y_0, and sample 0 is
+ * Start: at t_0 (fmi2ExitInitializationMode) I_0 = 0, d_{-1} = 0, y_{-1} = y_0, h_{-1} = 0,
+ * pL_{-1} = pL_0, and sample 0 is
  * taken from the inputs set during initialization. Model Exchange: each later sample is a time
  * event (nextEventTime = t_{k+1}), taken in fmi2NewDiscreteStates from the inputs set at t_k.
  * Co-Simulation: fmi2DoStep(t, h) takes every sample with t < t_k <= t + h (within the framework's
@@ -58,15 +73,22 @@ typedef struct {
     /* inputs */
     double reference;         /* r: planned position, m or rad */
     double reference_rate;    /* rdot: its rate, m/s or rad/s */
+    double reference_acceleration; /* rddot */
+    double reference_jerk;    /* rdddot */
     double measured;          /* y: cylinder length (m) or swing angle (rad) */
+    double pressure_a;        /* pA: chamber or motor-port pressure, Pa */
+    double pressure_b;        /* pB */
     /* output */
     double command;           /* u: valve command, 1 */
     /* parameters */
-    double ap, bp, cp, ai, ci, ad, kff, tf, kff_negative_ratio;
+    double ap, bp, cp, ai, ci, ad, kff, tf, kff_negative_ratio, kpl, tpl, kff_acceleration, kff_jerk;
+    double area_ratio;        /* alpha: rod-side / cap-side area (1 for the swing motor), fixed */
     /* discrete states */
     double integral;          /* I_k */
     double rate_estimate;     /* d_{k-1}, then d_k */
     double previous_measured; /* y_{k-1} */
+    double pressure_highpass; /* h_{k-1}, then h_k */
+    double previous_load_pressure; /* pL_{k-1} */
 } channel;
 
 typedef struct {
@@ -111,17 +133,45 @@ static void sample(channel *ch, const controller *c)
     const double lag = ch->tf / (ch->tf + sample_time);
     const double kp = ch->ap + ch->bp * (1.0 - sech(ch->cp * error));
     const double ki = ch->ai * sech(ch->ci * error);
-    double unsaturated, feedforward;
+    const double load_pressure = ch->pressure_a - ch->area_ratio * ch->pressure_b;
+    const double highpass = ch->tpl / (ch->tpl + sample_time);
+    const double planned = ch->reference_rate + ch->kff_acceleration * ch->reference_acceleration
+                           + ch->kff_jerk * ch->reference_jerk;
+    const double feedforward = ch->kff * (planned < 0.0 ? ch->kff_negative_ratio : 1.0) * planned;
+    double unsaturated;
     int winding_up;
     ch->rate_estimate = lag * ch->rate_estimate + (1.0 - lag) * (ch->measured - ch->previous_measured) / sample_time;
-    feedforward = ch->kff * (ch->reference_rate < 0.0 ? ch->kff_negative_ratio : 1.0) * ch->reference_rate;
-    unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + feedforward;
+    ch->pressure_highpass = highpass * (ch->pressure_highpass + load_pressure - ch->previous_load_pressure);
+    unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + feedforward
+                  - ch->kpl * ch->pressure_highpass;
     ch->command = clamp_to_unit(compensate_dead_band(unsaturated, c->spool_overlap, c->spool_overlap_ramp));
     winding_up = (unsaturated > 1.0 && error > 0.0) || (unsaturated < -1.0 && error < 0.0);
     if (!winding_up) {
         ch->integral += sample_time * error;
     }
     ch->previous_measured = ch->measured;
+    ch->previous_load_pressure = load_pressure;
+}
+
+/* alpha = A_rod / A_cap = 1 - (rod / bore)^2: pA - alpha*pB is the piston force per cap area. */
+#define AREA_RATIO(CYLINDER)                                                                        \
+    (1.0 - (EXC_MACHINE_CYLINDERS_##CYLINDER##_ROD / EXC_MACHINE_CYLINDERS_##CYLINDER##_BORE) *     \
+               (EXC_MACHINE_CYLINDERS_##CYLINDER##_ROD / EXC_MACHINE_CYLINDERS_##CYLINDER##_BORE))
+
+static void reset(void *data)
+{
+    static const double area_ratio[CHANNEL_COUNT] = {
+        [SWING] = 1.0, /* a motor: both ports act on the same displacement */
+        [BOOM] = AREA_RATIO(BOOM),
+        [ARM] = AREA_RATIO(ARM),
+        [TELE] = AREA_RATIO(TELE),
+        [BUCKET] = AREA_RATIO(BUCKET),
+    };
+    controller *c = (controller *)data;
+    int i;
+    for (i = 0; i < CHANNEL_COUNT; ++i) {
+        c->channels[i].area_ratio = area_ratio[i];
+    }
 }
 
 static double sample_instant(const controller *c, long k)
@@ -140,6 +190,8 @@ static double initialize(void *data, double start_time)
         ch->integral = 0.0;
         ch->rate_estimate = 0.0;
         ch->previous_measured = ch->measured;
+        ch->pressure_highpass = 0.0;
+        ch->previous_load_pressure = ch->pressure_a - ch->area_ratio * ch->pressure_b;
         sample(ch, c);
     }
     return sample_instant(c, 1);
@@ -167,6 +219,8 @@ static double event_update(void *data, double time, int sample_due)
 enum {
     REFERENCE,
     REFERENCE_RATE,
+    REFERENCE_ACCELERATION,
+    REFERENCE_JERK,
     MEASURED,
     COMMAND,
     AP,
@@ -178,6 +232,12 @@ enum {
     KFF,
     TF,
     KFF_NEGATIVE_RATIO,
+    PRESSURE_A,
+    PRESSURE_B,
+    KPL,
+    TPL,
+    KFF_ACCELERATION,
+    KFF_JERK,
     CHANNEL_VARIABLE_COUNT
 };
 enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIABLE_COUNT };
@@ -195,8 +255,13 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
 #define RAD_PER_POSITION "1/rad"
 #define RAD_PER_POSITION_TIME "1/(rad.s)"
 #define RAD_TIME_PER_POSITION "s/rad"
+#define M_ACCELERATION "m/s2"
+#define M_JERK "m/s3"
+#define RAD_ACCELERATION "rad/s2"
+#define RAD_JERK "rad/s3"
 
 #define MEMBER(ch, member) offsetof(controller, channels[ch].member)
+#define TANK_PRESSURE (1e5 * EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR)
 #define MID_STROKE(CYLINDER)                                                                        \
     (EXC_MACHINE_CYLINDERS_##CYLINDER##_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_##CYLINDER##_STROKE)
 
@@ -218,6 +283,12 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
     [VR(ch, REFERENCE_RATE)] = INPUT(channel_name ".reference_rate",                                        \
                                      "rate of the planned position, for the feedforward (master)", \
                                      U##_RATE, 0.0, MEMBER(ch, reference_rate)),                    \
+    [VR(ch, REFERENCE_ACCELERATION)] = INPUT(channel_name ".reference_acceleration",                        \
+                                             "acceleration of the planned position, for the feedforward (master)", \
+                                             U##_ACCELERATION, 0.0, MEMBER(ch, reference_acceleration)), \
+    [VR(ch, REFERENCE_JERK)] = INPUT(channel_name ".reference_jerk",                                        \
+                                     "jerk of the planned position, for the feedforward (master)",  \
+                                     U##_JERK, 0.0, MEMBER(ch, reference_jerk)),                    \
     [VR(ch, MEASURED)] = INPUT(channel_name "." measured_name, measured_description, U##_POSITION,              \
                                measured_start, MEMBER(ch, measured)),                               \
     [VR(ch, COMMAND)] =                                                                             \
@@ -231,11 +302,15 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
          .initial = FMU_CALCULATED,                                                                 \
          .range = FMU_BETWEEN(-1.0, 1.0),                                                           \
          .offset = MEMBER(ch, command),                                                             \
-         .depends_on = FMU_DEPENDS_ON(VR(ch, REFERENCE), VR(ch, REFERENCE_RATE), VR(ch, MEASURED)), \
+         .depends_on = FMU_DEPENDS_ON(VR(ch, REFERENCE), VR(ch, REFERENCE_RATE), VR(ch, REFERENCE_ACCELERATION), \
+                                      VR(ch, REFERENCE_JERK), VR(ch, MEASURED), VR(ch, PRESSURE_A), \
+                                      VR(ch, PRESSURE_B)),                                          \
          .initially_depends_on = FMU_DEPENDS_ON(VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, VR(ch, REFERENCE), \
-                                                VR(ch, REFERENCE_RATE), VR(ch, MEASURED), VR(ch, AP), \
+                                                VR(ch, REFERENCE_RATE), VR(ch, REFERENCE_ACCELERATION), \
+                                                VR(ch, REFERENCE_JERK), VR(ch, MEASURED), VR(ch, AP), \
                                                 VR(ch, BP), VR(ch, CP), VR(ch, KFF),                \
-                                                VR(ch, KFF_NEGATIVE_RATIO))},                       \
+                                                VR(ch, KFF_NEGATIVE_RATIO), VR(ch, KFF_ACCELERATION), \
+                                                VR(ch, KFF_JERK))},                                 \
     [VR(ch, AP)] = GAIN(channel_name ".ap", "kp(e) = ap + bp*(1 - sech(cp*e)): proportional gain at zero error", \
                         U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AP, MEMBER(ch, ap)),     \
     [VR(ch, BP)] = GAIN(channel_name ".bp", "kp(e) = ap + bp*(1 - sech(cp*e)): added proportional gain at large error", \
@@ -257,7 +332,22 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
                         MEMBER(ch, tf)),                                                            \
     [VR(ch, KFF_NEGATIVE_RATIO)] = GAIN(channel_name ".kff_negative_ratio",                                 \
                                         "feedforward gain for negative reference rates, as a fraction of kff", \
-                                        "1", 1.0, MEMBER(ch, kff_negative_ratio))
+                                        "1", 1.0, MEMBER(ch, kff_negative_ratio)),                  \
+    [VR(ch, PRESSURE_A)] = INPUT(channel_name ".pA", "pressure of port A, fed for a positive command (hydraulics)", \
+                                 "Pa", TANK_PRESSURE, MEMBER(ch, pressure_a)),                      \
+    [VR(ch, PRESSURE_B)] = INPUT(channel_name ".pB", "pressure of port B, fed for a negative command (hydraulics)", \
+                                 "Pa", TANK_PRESSURE, MEMBER(ch, pressure_b)),                      \
+    [VR(ch, KPL)] = GAIN(channel_name ".kpl",                                                               \
+                         "dynamic load-pressure feedback: command per Pa of high-passed pA - alpha*pB; 0 disables it", \
+                         "1/Pa", 0.0, MEMBER(ch, kpl)),                              \
+    [VR(ch, TPL)] = GAIN(channel_name ".tpl", "time constant of the high-pass filter on the load pressure", \
+                         "s", EXC_MACHINE_CONTROLLER_PRESSURE_FEEDBACK_TIME, MEMBER(ch, tpl)),     \
+    [VR(ch, KFF_ACCELERATION)] = GAIN(channel_name ".kff_acceleration",                                     \
+                                      "feedforward of the planned acceleration, as a time: kff*(rdot + this*rddot + ...)", \
+                                      "s", 0.0, MEMBER(ch, kff_acceleration)),                      \
+    [VR(ch, KFF_JERK)] = GAIN(channel_name ".kff_jerk",                                                     \
+                              "feedforward of the planned jerk, as a squared time: kff*(... + this*rdddot)", \
+                              "s2", 0.0, MEMBER(ch, kff_jerk))
 
 static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_SAMPLE_TIME] = {.name = "sample_time",
@@ -294,17 +384,18 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
 const fmu_model fmu_model_definition = {
     .identifier = "Controller",
     .description = "Sampled nonlinear PID per actuator (swing, boom, arm, tele, bucket): derivative on the "
-                   "filtered measurement, conditional-integration anti-windup, velocity feedforward and valve "
-                   "dead-band compensation; commands in [-1, 1]",
+                   "filtered measurement, conditional-integration anti-windup, velocity, acceleration and jerk "
+                   "feedforward, dynamic load-pressure feedback and valve dead-band compensation; commands in [-1, 1]",
     .version = "1.0",
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(controller),
-    .data_version = 2,
+    .data_version = 3,
     .default_experiment = {.start_time = 0.0,
                            .stop_time = 10.0,
                            .tolerance = 1e-6,
                            .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
+    .reset = reset,
     .initialize = initialize,
     .event_update = event_update,
 };
