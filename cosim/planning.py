@@ -199,8 +199,15 @@ def _line_move(spec: PlanSpec, source: str, kin: Kinematics, phase, where: str, 
     joints = kin.cylinders_to_joints(start)
     here = np.array(kin.forward(joints))
     pitch = here[3] if phase.pitch is None else phase.pitch
+    points = [(here[:3], float(here[3])), *phase.via, (phase.tip, float(pitch))]
+    lengths = np.array([np.linalg.norm(b[0] - a[0]) for a, b in zip(points, points[1:])])
+    if np.any(lengths < 1e-6):
+        index = int(np.argmax(lengths < 1e-6))
+        raise InputError(source, f"{where}.via" if phase.via else where,
+                         f"phase {phase.name!r}: point {index + 1} of its line lies on the point before it")
+    times = phase.duration * np.concatenate([[0.0], np.cumsum(lengths) / lengths.sum()])
     line = PlanSpec(spec.sample_time, float(start[3]), "keypoints", spec.ramp_fraction,
-                    (KeyPoint(0.0, here[:3], float(here[3])), KeyPoint(phase.duration, phase.tip, float(pitch))))
+                    tuple(KeyPoint(float(t), tip, p) for t, (tip, p) in zip(times, points)))
     try:
         plan = plan_path(line, source, kin)
     except InputError as error:

@@ -30,6 +30,11 @@ ACTUATOR_TARGETS = {"swing_deg": ("deg", -180.0, 180.0), "boom_mm": ("mm", 0.0, 
                     "bucket_mm": ("mm", 0.0, 10_000.0)}
 MOVES = ("actuators", "line")
 
+VIA = Table({
+    "tip_mm": Number("mm", length=3, lo=-50_000.0, hi=50_000.0),
+    "pitch_deg": Number("deg", lo=-360.0, hi=360.0),
+})
+
 PHASE = Table({
     "name": Text(),
     "duration_s": Number("s", lo=0.0, lo_open=True, hi=3600.0),
@@ -38,6 +43,9 @@ PHASE = Table({
     "move": Text(choices=MOVES),
     "tip_mm": Number("mm", length=3, lo=-50_000.0, hi=50_000.0, required=False),
     "pitch_deg": Number("deg", lo=-360.0, hi=360.0, required=False),
+    # a line move may pass through via points (tip and pitch), stopping at each: straight lines
+    # between them, the phase's duration shared in proportion to their lengths
+    "via": TableList(VIA, min_items=1, required=False),
     **{key: Number(unit, lo=lo, hi=hi, required=False) for key, (unit, lo, hi) in ACTUATOR_TARGETS.items()},
     # whether the tip error KPIs count this phase (not where the bucket is meant to cut soil)
     "tracked": Text(choices=("yes", "no"), required=False, default="yes"),
@@ -92,6 +100,7 @@ class Phase:
     pitch: float | None  # rad
     targets: dict[int, float]  # actuator index -> target (rad or m)
     tracked: bool
+    via: tuple[tuple[np.ndarray, float], ...] = ()  # line moves: (tip in m, pitch in rad) on the way
 
 
 @dataclass(frozen=True)
@@ -185,6 +194,10 @@ def _phases(path: Path, plan: dict) -> tuple[Phase, ...]:
         pitch = None if entry["pitch_deg"] is None else float(np.radians(entry["pitch_deg"]))
         if entry["move"] == "line" and (tip is None or targets):
             raise InputError(path, where, "a line move needs tip_mm (and optionally pitch_deg), no actuator targets")
+        via = tuple((np.asarray(point["tip_mm"]) / 1000.0, float(np.radians(point["pitch_deg"])))
+                    for point in entry["via"] or ())
+        if via and entry["move"] != "line":
+            raise InputError(path, f"{where}.via", "via points are for line moves")
         if entry["move"] == "actuators":
             if tip is not None and (pitch is None or targets):
                 raise InputError(path, where, "an actuators move to a pose needs tip_mm with pitch_deg and no "
@@ -193,5 +206,5 @@ def _phases(path: Path, plan: dict) -> tuple[Phase, ...]:
                 raise InputError(path, where, "an actuators move needs actuator targets "
                                  f"({', '.join(ACTUATOR_TARGETS)}) or tip_mm with pitch_deg")
         phases.append(Phase(entry["name"], entry["duration_s"], entry["move"], tip, pitch, targets,
-                            entry["tracked"] == "yes"))
+                            entry["tracked"] == "yes", via))
     return tuple(phases)

@@ -206,7 +206,7 @@ def test_dig_cycle_phases_move_what_the_paper_says():
     dig_start = np.array([6.5, 0.0, 1.0])
     assert plan.tip[np.searchsorted(plan.time, 10.0), :3] == pytest.approx(dig_start, abs=1e-9)
     assert plan.tip[-1, :3] == pytest.approx(dig_start, abs=1e-9)
-    assert plan.phase_tracked == (True, True, False, False, True, True, True)
+    assert plan.phase_tracked == (True, True, False, True, True, True, True)
     lo, hi = kin.default().actuator_limits()
     assert np.all(plan.actuators >= lo - 1e-12) and np.all(plan.actuators <= hi + 1e-12)
     rates = np.gradient(plan.actuators, plan.time, axis=0)
@@ -220,4 +220,47 @@ def test_unreachable_phase_target_names_the_phase(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(InputError, match=r"plan\.phases\[3\]: phase 'lift': its target is not reachable: reach"):
+        plan_scenario(load_scenario(path))
+
+
+def test_line_with_a_via_point_stops_there_on_straight_lines():
+    """The dig phase's tip runs straight to its via point, stops there with its pitch, and runs
+    straight to its end; the time at the via point is the phase's duration shared by length."""
+    scenario = load_scenario(DIG_CYCLE)
+    plan = plan_scenario(scenario)
+    index = plan.phase_names.index("dig")
+    phase = scenario.plan.phases[index]
+    (via_tip, via_pitch), = phase.via
+    start_time, end_time = plan.keypoint_times[index], plan.keypoint_times[index + 1]
+    start_tip = plan.tip[np.searchsorted(plan.time, start_time), :3]
+    first, second = np.linalg.norm(via_tip - start_tip), np.linalg.norm(phase.tip - via_tip)
+    via_time = start_time + phase.duration * first / (first + second)
+    at_via = np.argmin(np.abs(plan.time - via_time))
+    assert plan.time[at_via] == pytest.approx(via_time, abs=0.5 * scenario.plan.sample_time)
+    assert plan.tip[at_via, :3] == pytest.approx(via_tip, abs=1e-3)
+    exact = np.isclose(plan.time, via_time, atol=1e-9)
+    if np.any(exact):
+        assert plan.tip[exact][0, :3] == pytest.approx(via_tip, abs=1e-9)
+        assert plan.tip[exact][0, 3] == pytest.approx(via_pitch, abs=1e-9)
+    assert np.max(np.abs(plan.tip_rate[at_via, :3])) < 0.02 * np.max(np.abs(plan.tip_rate[:, :3]))
+    for lo, hi, a, b in ((start_time, via_time, start_tip, via_tip), (via_time, end_time, via_tip, phase.tip)):
+        inside = (plan.time >= lo) & (plan.time <= hi)
+        direction = (b - a) / np.linalg.norm(b - a)
+        offset = plan.tip[inside, :3] - a
+        off_line = offset - np.outer(offset @ direction, direction)
+        assert np.max(np.linalg.norm(off_line, axis=1)) < 1e-6
+
+
+@pytest.mark.parametrize("change, message", [
+    ('move = "actuators"\ntele_mm = 2677.2\nvia = [{ tip_mm = [6000.0, 0.0, 800.0], pitch_deg = -120.0 }]',
+     r"plan\.phases\[0\]\.via: via points are for line moves"),
+    ('move = "line"\ntip_mm = [5000.0, 0.0, 2000.0]\nvia = [{ tip_mm = [5000.0, 0.0, 2000.0], pitch_deg = -100.0 }]',
+     r"plan\.phases\[0\]\.via: phase 'adjust telescopic arm': point 1 of its line lies on the point before it"),
+])
+def test_bad_via_points_are_named(tmp_path, change, message):
+    text = DIG_CYCLE.read_text().replace('move = "actuators"\ntele_mm = 2677.2', change, 1)
+    assert change in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=message):
         plan_scenario(load_scenario(path))
