@@ -93,7 +93,10 @@ def _run(scenario_file: Path, out: Path | None, assignments: list[str]) -> int:
     target, report = run_scenario(scenario_file, out, assignments, ROOT)
     error = report["tip_error_mm"]
     print(f"{report['name']}: {report['wall_time_s']:.2f} s wall time, {report['real_time_factor']:.1f} x real time")
-    print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}")
+    print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}   "
+          f"max distance {error['max_distance']:.1f}   (tracked phases, outside soil contact)")
+    relief, margin = min(report["relief_margin_bar"].items(), key=lambda item: item[1])
+    print(f"  closest to its relief setting: {relief}, {margin:+.1f} bar" + ("  (EXCEEDED)" if margin < 0 else ""))
     print(f"  pump energy {report['pump_energy_kJ']:.1f} kJ, peak pump pressure {report['peak_pressure_bar']['pump']:.0f} bar, "
           f"payload {report['payload_max_kg']:.0f} kg, interface mismatch {report['interface_energy_mismatch_J']:.2f} J")
     print(f"  wrote {target}/timeseries.csv, summary.json, figures/")

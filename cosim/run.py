@@ -45,28 +45,54 @@ def parse_assignments(assignments: list[str]) -> dict[str, float]:
     return values
 
 
+def outside_soil(result: RunResult) -> np.ndarray:
+    """The samples where the bucket's tip is not in the soil."""
+    return result.columns["mechanics.soil.depth"] <= 0.0
+
+
 def tip_errors(result: RunResult, plan: Plan, selected: np.ndarray | None = None) -> dict[str, float]:
     """Actual tip against the planned tip at the same times, mm (DESIGN.md section 5), over the
-    selected samples (default: the plan's tracked phases)."""
-    keep = plan.tracked(result.time) if selected is None else selected
+    selected samples (default: the plan's tracked phases, outside soil contact: no controller can
+    follow a path through soil whose resistance it does not know)."""
+    keep = plan.tracked(result.time) & outside_soil(result) if selected is None else selected
     if not np.any(keep):
-        return {key: float("nan") for key in ("max_x", "mean_x", "max_z", "mean_z", "rms")}
+        return {key: float("nan") for key in ("max_x", "mean_x", "max_z", "mean_z", "rms", "max_distance")}
     error = {axis: (result.columns[f"mechanics.tip.{axis}"][keep]
                     - np.interp(result.time[keep], plan.time, plan.tip[:, index])) * 1000.0
              for index, axis in enumerate(("x", "y", "z"))}
+    squared = error["x"] ** 2 + error["y"] ** 2 + error["z"] ** 2
     return {"max_x": float(np.max(np.abs(error["x"]))), "mean_x": float(np.mean(np.abs(error["x"]))),
             "max_z": float(np.max(np.abs(error["z"]))), "mean_z": float(np.mean(np.abs(error["z"]))),
-            "rms": float(np.sqrt(np.mean(error["x"] ** 2 + error["y"] ** 2 + error["z"] ** 2)))}
+            "rms": float(np.sqrt(np.mean(squared))), "max_distance": float(np.sqrt(np.max(squared)))}
 
 
 def phase_errors(result: RunResult, plan: Plan) -> dict[str, dict[str, float]]:
-    """The tip errors of each phase, tracked or not."""
+    """The tip errors of each phase outside soil contact, tracked or not."""
     errors = {}
     for index, name in enumerate(plan.phase_names):
         start, end = plan.keypoint_times[index], plan.keypoint_times[index + 1]
         inside = (result.time > start) & (result.time <= end) if index else (result.time <= end)
-        errors[name] = {"tracked": plan.phase_tracked[index], **tip_errors(result, plan, inside)}
+        errors[name] = {"tracked": plan.phase_tracked[index], **tip_errors(result, plan, inside & outside_soil(result))}
     return errors
+
+
+def relief_margins(system: System, parameters: dict[str, float], columns: dict[str, np.ndarray]) -> dict[str, float]:
+    """Per relief valve, its setting minus the highest pressure it saw, bar (negative: exceeded).
+    The swing motor's cross-port reliefs limit the port pressure difference; the cylinder ports'
+    and the main relief, the absolute pressure. Settings as the run set them."""
+    variables = {v.name: v for v in system.component("hydraulics").description.modelVariables}
+
+    def setting(name: str) -> float:
+        return float(parameters.get(f"hydraulics.{name}", variables[name].start)) / 1e5
+
+    margins = {"swing.cross_relief": setting("swing.cross_relief_pressure")
+               - float(np.max(np.abs(columns["hydraulics.swing.pA"] - columns["hydraulics.swing.pB"]))) / 1e5}
+    port = setting("valves.port_relief_pressure")
+    for cylinder in ACTUATORS[1:]:
+        for side in ("pA", "pB"):
+            margins[f"{cylinder}.{side}"] = port - float(np.max(columns[f"hydraulics.{cylinder}.{side}"])) / 1e5
+    margins["pump"] = setting("pump.relief_pressure") - float(np.max(columns["hydraulics.pump.pressure"])) / 1e5
+    return margins
 
 
 def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, parameters: dict[str, float]
@@ -82,6 +108,7 @@ def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, p
         "phase_tip_error_mm": phase_errors(result, plan),
         "peak_pressure_bar": {k: v / 1e5 for k, v in pressures.items()}
                              | {"pump": float(np.max(columns["hydraulics.pump.pressure"])) / 1e5},
+        "relief_margin_bar": relief_margins(system, parameters, columns),
         "pump_energy_kJ": float(columns["hydraulics.pump.energy"][-1]) / 1e3,
         "payload_max_kg": float(np.max(columns["mechanics.payload.mass"])),
         "interface_energy_mismatch_J": result.interface_energy_mismatch,

@@ -148,7 +148,13 @@ def test_excavator_run_writes_the_contract(tmp_path: Path):
         assert name in columns
     assert columns["time"][-1] == pytest.approx(2.0)
     summary = json.loads((out / "summary.json").read_text())
-    assert set(summary["tip_error_mm"]) == {"max_x", "mean_x", "max_z", "mean_z", "rms"}
+    assert set(summary["tip_error_mm"]) == {"max_x", "mean_x", "max_z", "mean_z", "rms", "max_distance"}
+    assert set(summary["relief_margin_bar"]) == {"swing.cross_relief", "pump"} | {
+        f"{c}.{side}" for c in ("boom", "arm", "tele", "bucket") for side in ("pA", "pB")}
+    swing_difference = np.max(np.abs(columns["hydraulics.swing.pA"] - columns["hydraulics.swing.pB"])) / 1e5
+    assert summary["relief_margin_bar"]["swing.cross_relief"] == pytest.approx(280.0 - swing_difference, rel=1e-9)
+    assert summary["relief_margin_bar"]["boom.pA"] == pytest.approx(
+        380.0 - np.max(columns["hydraulics.boom.pA"]) / 1e5, rel=1e-9)
     assert summary["parameters"]["controller.boom.ap"] == 7.0
     assert set(summary["fmu_sha256"]) == {"controller", "hydraulics", "mechanics"}
     assert summary["real_time_factor"] > 1.0
