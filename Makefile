@@ -11,7 +11,7 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 .PHONY: run test setup system venv build clean
 
 run: setup
-	$(BIN)/excavator run scenarios/leveling.toml
+	$(BIN)/excavator run scenarios/dig_cycle.toml
 
 test: setup
 	$(BIN)/python -m pytest -q
