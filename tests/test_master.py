@@ -211,3 +211,27 @@ def test_leveling_meets_its_targets(system):
     assert errors["max_x"] <= 8.0 and errors["max_z"] <= 6.0
     assert result.time[-1] == pytest.approx(10.0)
     assert np.max(result.columns["hydraulics.pump.pressure"]) < 343e5  # never at the relief
+
+
+def test_dig_cycle_holds_what_it_reached(system):
+    """The dig cycle with the scenario's tuned controller (README, "Measured"): the seven phases
+    run, at least 800 kg is lifted, swung and dumped, no relief valve is reached, and the tip stays
+    within 90 mm of the plan outside soil contact (74.5 mm when tuned; the issue's target is 30 mm,
+    not met yet)."""
+    from cosim.planning import plan_scenario
+    from cosim.run import relief_margins, tip_errors
+
+    scenario = load_scenario(ROOT / "scenarios" / "dig_cycle.toml")
+    plan = plan_scenario(scenario)
+    simulation = CoSimulation(system, plan, Settings(), scenario.parameters)
+    try:
+        result = simulation.run()
+    finally:
+        simulation.free()
+    assert result.time[-1] == pytest.approx(35.0)
+    payload = result.columns["mechanics.payload.mass"]
+    at = {t: payload[np.searchsorted(result.time, t)] for t in (20.0, 25.0, 35.0)}
+    assert at[20.0] >= 800.0 and at[25.0] >= 800.0, "carried through the lift and the swing"
+    assert at[35.0] < 50.0, "dumped"
+    assert min(relief_margins(system, scenario.parameters, result.columns).values()) > 0.0
+    assert tip_errors(result, plan)["max_distance"] < 90.0
