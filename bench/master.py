@@ -13,7 +13,7 @@ import time
 
 
 from cosim.machine import ACTUATORS
-from cosim.master import CoSimulation, Settings
+from cosim.master import REFERENCE_SIGNALS, CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
 from cosim.scenario import load_scenario
@@ -39,7 +39,7 @@ def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
                 (c.start_component, variables[c.start_component][c.start_variable].valueReference,
                  variables[c.end_component][c.end_variable].valueReference))
         references = [variables["controller"][f"{a}.{kind}"].valueReference
-                      for kind in ("reference", "reference_rate") for a in ACTUATORS]
+                      for kind in REFERENCE_SIGNALS for a in ACTUATORS]
         table = simulation._references
         h, multiple = 1e-3, simulation.controller_multiple
         steps = int(round((plan.time[-1] - plan.time[0]) / h))
