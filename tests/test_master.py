@@ -216,7 +216,7 @@ def test_leveling_meets_its_targets(system):
 def test_dig_cycle_holds_what_it_reached(system):
     """The dig cycle with the scenario's tuned controller (README, "Measured"): the seven phases
     run, at least 800 kg is lifted, swung and dumped, no relief valve is reached, and the tip stays
-    within 90 mm of the plan outside soil contact (74.5 mm when tuned; the issue's target is 30 mm,
+    within 90 mm of the plan outside soil contact (79 mm when tuned; the issue's target is 30 mm,
     not met yet)."""
     from cosim.planning import plan_scenario
     from cosim.run import relief_margins, tip_errors
