@@ -10,6 +10,8 @@ twin that keeps every cylinder away from its stroke ends.
 """
 from __future__ import annotations
 
+import re
+
 from dataclasses import dataclass
 
 import casadi as ca
@@ -211,7 +213,10 @@ def _line_move(spec: PlanSpec, source: str, kin: Kinematics, phase, where: str, 
     try:
         plan = plan_path(line, source, kin)
     except InputError as error:
-        message = str(error).split(": ", 2)[-1]
+        message = re.sub(r"at t = (\S+) s", r"\1 s into the phase", str(error).split(": ", 2)[-1])
+        if phase.via:  # the inner key points are the line's start (0), via points (1, ...) and end
+            message = message.replace("key point 0", "its start").replace("key point", "via point")
+            message = message.replace(f"via point {len(phase.via) + 1}", "its end")
         raise InputError(source, where, f"phase {phase.name!r}: {message}") from None
     return {"time": plan.time, "tip": plan.tip, "tip_rate": plan.tip_rate, "joints": plan.joints,
             "joint_rates": plan.joint_rates, "actuators": plan.actuators, "actuator_rates": plan.actuator_rates}

@@ -258,9 +258,20 @@ def test_line_with_a_via_point_stops_there_on_straight_lines():
      r"plan\.phases\[0\]\.via: phase 'adjust telescopic arm': point 1 of its line lies on the point before it"),
 ])
 def test_bad_via_points_are_named(tmp_path, change, message):
+    """A via point on an actuators move, or on the point before it, is refused by name."""
     text = DIG_CYCLE.read_text().replace('move = "actuators"\ntele_mm = 2677.2', change, 1)
     assert change in text
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(InputError, match=message):
+        plan_scenario(load_scenario(path))
+
+
+def test_a_stroke_violated_on_the_way_to_a_via_point_names_that_segment(tmp_path):
+    text = DIG_CYCLE.read_text().replace("via = [{ tip_mm = [5700.0, 0.0, 500.0]", "via = [{ tip_mm = [15700.0, 0.0, 500.0]")
+    assert "15700.0" in text
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InputError, match=r"plan\.phases\[2\]: phase 'dig': \S+ s into the phase, on the way from "
+                                         r"its start to via point 1: theta3 \(arm angle\)"):
         plan_scenario(load_scenario(path))
