@@ -1,0 +1,81 @@
+"""How sharp is a scenario's tuned controller? Scales the feedback and feedforward gains (ap, ai,
+ad, kff, kpl) of one channel at a time, then of all channels, and reports for each run the largest
+tip distance from the plan (tracked phases, outside soil contact), the smallest relief margin and
+the largest payload.
+
+    .venv/bin/python studies/gain_robustness.py [scenarios/dig_cycle.toml] [--factors 0.8,1.2] [--workers 2]
+
+Gains the scenario does not set are scaled from the Controller FMU's defaults.
+"""
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+from cosim.machine import ACTUATORS
+from cosim.master import CoSimulation, Settings
+from cosim.planning import plan_scenario
+from cosim.project import ROOT
+from cosim.run import relief_margins, tip_errors
+from cosim.scenario import load_scenario
+from cosim.system import load_system
+
+GAINS = ("ap", "ai", "ad", "kff", "kpl")
+
+
+def controller_gains(scenario_file: Path) -> dict[str, float]:
+    """Every channel's GAINS as the scenario runs them: its own values, else the FMU's defaults."""
+    controller = load_system().component("controller").description
+    defaults = {f"controller.{v.name}": float(v.start) for v in controller.modelVariables
+                if v.causality == "parameter" and "." in v.name and v.name.split(".")[1] in GAINS}
+    own = load_scenario(scenario_file).parameters
+    return {name: own.get(name, value) for name, value in defaults.items()}
+
+
+def scaled(gains: dict[str, float], channels: tuple[str, ...], factor: float) -> dict[str, float]:
+    return {name: value * factor for name, value in gains.items() if name.split(".")[1] in channels}
+
+
+def evaluate(job: tuple[Path, dict[str, float]]) -> tuple[float, float, float]:
+    """(largest tip distance in mm, smallest relief margin in bar, largest payload in kg)."""
+    scenario_file, changes = job
+    scenario = load_scenario(scenario_file)
+    plan = plan_scenario(scenario)
+    system = load_system()
+    parameters = {**scenario.parameters, **changes}
+    run = scenario.run
+    simulation = CoSimulation(system, plan, Settings(run.macro_step, run.algorithm, run.output_interval,
+                                                     run.extrapolation), parameters)
+    try:
+        result = simulation.run()
+    finally:
+        simulation.free()
+    margin = min(relief_margins(system, parameters, result.columns).values())
+    payload = result.columns["mechanics.payload.mass"]
+    return tip_errors(result, plan)["max_distance"], margin, float(payload.max())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", nargs="?", default=str(ROOT / "scenarios" / "dig_cycle.toml"))
+    parser.add_argument("--factors", default="0.8,1.2", help="gain factors, comma-separated")
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    scenario_file = Path(args.scenario)
+    factors = [float(f) for f in args.factors.split(",")]
+    gains = controller_gains(scenario_file)
+    cases: list[tuple[str, dict[str, float]]] = [("as tuned", {})]
+    for channels in [(a,) for a in ACTUATORS] + [ACTUATORS]:
+        label = "all" if len(channels) > 1 else channels[0]
+        cases += [(f"{label} x{f:g}", scaled(gains, channels, f)) for f in factors]
+    with ProcessPoolExecutor(args.workers) as pool:
+        results = list(pool.map(evaluate, [(scenario_file, changes) for _, changes in cases]))
+    print(f"{scenario_file.name}: gains {', '.join(GAINS)} scaled")
+    print(f"  {'case':<14}{'largest tip distance [mm]':>27}{'smallest relief margin [bar]':>30}{'largest payload [kg]':>22}")
+    for (label, _), (distance, margin, payload) in zip(cases, results):
+        print(f"  {label:<14}{distance:>27.1f}{margin:>30.1f}{payload:>22.0f}")
+
+
+if __name__ == "__main__":
+    main()
