@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -124,6 +124,18 @@ def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, p
     }
 
 
+def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[str, float],
+             progress: Callable[[float], None] | None = None) -> RunResult:
+    """Co-simulate the plan with the scenario's [run] settings and the given FMU parameters."""
+    run = scenario.run
+    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation)
+    simulation = CoSimulation(system, plan, settings, parameters)
+    try:
+        return simulation.run(progress)
+    finally:
+        simulation.free()
+
+
 def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], root: Path,
                  progress: bool = True) -> tuple[Path, dict[str, Any]]:
     from .plots import run_figures
@@ -132,14 +144,8 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
     plan = plan_scenario(scenario)
     system = load_system()
     parameters = {**scenario.parameters, **parse_assignments(assignments)}
-    settings = Settings(scenario.run.macro_step, scenario.run.algorithm, scenario.run.output_interval,
-                        scenario.run.extrapolation)
     target = out or root / "results" / scenario.name
-    simulation = CoSimulation(system, plan, settings, parameters)
-    try:
-        result = simulation.run(console_progress(scenario.name) if progress else None)
-    finally:
-        simulation.free()
+    result = simulate(scenario, plan, system, parameters, console_progress(scenario.name) if progress else None)
     report = summary(scenario, plan, system, result, parameters)
     columns = {"time": result.time, **result.columns}
     for axis, index in (("x", 0), ("y", 1), ("z", 2)):

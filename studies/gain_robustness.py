@@ -14,10 +14,9 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from cosim.machine import ACTUATORS
-from cosim.master import CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
-from cosim.run import relief_margins, tip_errors
+from cosim.run import relief_margins, simulate, tip_errors
 from cosim.scenario import load_scenario
 from cosim.system import load_system
 
@@ -44,13 +43,7 @@ def evaluate(job: tuple[Path, dict[str, float]]) -> tuple[float, float, float]:
     plan = plan_scenario(scenario)
     system = load_system()
     parameters = {**scenario.parameters, **changes}
-    run = scenario.run
-    simulation = CoSimulation(system, plan, Settings(run.macro_step, run.algorithm, run.output_interval,
-                                                     run.extrapolation), parameters)
-    try:
-        result = simulation.run()
-    finally:
-        simulation.free()
+    result = simulate(scenario, plan, system, parameters)
     margin = min(relief_margins(system, parameters, result.columns).values())
     payload = result.columns["mechanics.payload.mass"]
     return tip_errors(result, plan)["max_distance"], margin, float(payload.max())

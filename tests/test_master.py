@@ -198,15 +198,11 @@ def test_leveling_meets_its_targets(system):
     controller: max tip error <= 8 mm in x and <= 6 mm in z (the paper's kinematic simulation: 17
     and 12 mm), the bucket skimming the ground."""
     from cosim.planning import plan_scenario
-    from cosim.run import tip_errors
+    from cosim.run import simulate, tip_errors
 
     scenario = load_scenario(LEVELING)
     plan = plan_scenario(scenario)
-    simulation = CoSimulation(system, plan, Settings(), scenario.parameters)
-    try:
-        result = simulation.run()
-    finally:
-        simulation.free()
+    result = simulate(scenario, plan, system, scenario.parameters)
     errors = tip_errors(result, plan)
     assert errors["max_x"] <= 8.0 and errors["max_z"] <= 6.0
     assert result.time[-1] == pytest.approx(10.0)
@@ -219,15 +215,11 @@ def test_dig_cycle_holds_what_it_reached(system):
     within 90 mm of the plan outside soil contact (79 mm when tuned; the issue's target is 30 mm,
     not met yet)."""
     from cosim.planning import plan_scenario
-    from cosim.run import relief_margins, tip_errors
+    from cosim.run import relief_margins, simulate, tip_errors
 
     scenario = load_scenario(ROOT / "scenarios" / "dig_cycle.toml")
     plan = plan_scenario(scenario)
-    simulation = CoSimulation(system, plan, Settings(), scenario.parameters)
-    try:
-        result = simulation.run()
-    finally:
-        simulation.free()
+    result = simulate(scenario, plan, system, scenario.parameters)
     assert result.time[-1] == pytest.approx(35.0)
     payload = result.columns["mechanics.payload.mass"]
     at = {t: payload[np.searchsorted(result.time, t)] for t in (20.0, 25.0, 35.0)}
