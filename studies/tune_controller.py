@@ -1,0 +1,129 @@
+"""Tune FMU parameters of a scenario by a Nelder-Mead search in log space. The objective is the
+largest tip distance from the plan (tracked phases, outside soil contact), plus 10 mm per bar by
+which any relief comes closer than --relief-margin to its setting, the worst over the scenario as
+written, each --variant and each --gain-factors scaling of the varied gains (ap, ai, ad, kff, kpl:
+a set that only works at one point is not wanted). Prints each improvement and, at the end, the
+best set as TOML lines for the scenario's [parameters].
+
+    .venv/bin/python studies/tune_controller.py studies/scenarios/swing_loaded.toml \\
+        --parameters-from scenarios/dig_cycle.toml \\
+        --vary controller.swing.ap,controller.swing.ai,controller.swing.kpl \\
+        --variant mechanics.initial.payload=0 [--gain-factors 0.85,1.15] [--evaluations 400] \\
+        [--set name=value ...]
+
+The runs take the [parameters] of --parameters-from (the scenario being tuned, when the one run is
+an isolated part of it), then the scenario's own, then --set. Start values are those, else the
+FMU's defaults; all must be positive.
+"""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+from scipy.optimize import minimize
+
+from cosim.planning import plan_scenario
+from cosim.run import parse_assignments, relief_margins, simulate, tip_errors
+from cosim.scenario import load_scenario
+from cosim.system import load_system
+from gain_robustness import GAINS
+
+PENALTY_MM_PER_BAR = 10.0
+SIMPLEX_STEP = 0.35  # initial simplex: each parameter x exp(0.35) = x1.42
+
+
+def defaults(names: list[str]) -> dict[str, float]:
+    system = load_system()
+    values = {}
+    for name in names:
+        instance, _, variable = name.partition(".")
+        found = {v.name: v for v in system.component(instance).description.modelVariables}
+        if variable not in found:
+            raise SystemExit(f"--vary {name}: {instance} has no variable {variable!r}")
+        values[name] = float(found[variable].start)
+    return values
+
+
+def scaled(trial: dict[str, float], factor: float) -> dict[str, float]:
+    return {name: value * factor if name.rsplit(".", 1)[-1] in GAINS else value for name, value in trial.items()}
+
+
+class Objective:
+    def __init__(self, scenario_file: Path, parameters: dict[str, float], variants: list[dict[str, float]],
+                 factors: list[float], names: list[str], relief_margin: float) -> None:
+        self.scenario = load_scenario(scenario_file)
+        self.plan = plan_scenario(self.scenario)
+        self.system = load_system()
+        self.parameters, self.variants, self.factors, self.names = parameters, variants, factors, names
+        self.relief_margin = relief_margin
+        self.evaluations, self.best = 0, np.inf
+
+    def score(self, parameters: dict[str, float]) -> tuple[float, float, float]:
+        """(objective, largest tip distance in mm, smallest relief margin in bar), worst variant."""
+        worst = (0.0, 0.0, np.inf)
+        for variant in self.variants:
+            run = {**parameters, **variant}
+            try:
+                result = simulate(self.scenario, self.plan, self.system, run)
+            except RuntimeError:  # an FMU failed: this set is unusable
+                return np.inf, np.inf, -np.inf
+            distance = tip_errors(result, self.plan)["max_distance"]
+            margin = min(relief_margins(self.system, run, result.columns).values())
+            value = distance + PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin)
+            worst = max(worst, (value, distance, margin))
+        return worst
+
+    def __call__(self, logs: np.ndarray) -> float:
+        trial = dict(zip(self.names, np.exp(logs)))
+        value, distance, margin = max(self.score({**self.parameters, **scaled(trial, factor)}) for factor in self.factors)
+        self.evaluations += 1
+        if value < self.best:
+            self.best = value
+            listed = " ".join(f"{name}={trial[name]:.4g}" for name in self.names)
+            print(f"{self.evaluations:5d}  {value:8.2f}  ({distance:.1f} mm, relief margin {margin:.1f} bar)  {listed}",
+                  flush=True)
+        return value
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("scenario", type=Path)
+    parser.add_argument("--vary", required=True, help="comma-separated instance.parameter names")
+    parser.add_argument("--variant", action="append", default=[],
+                        help="extra run with these name=value[,name=value] changes (repeatable)")
+    parser.add_argument("--gain-factors", default="", help="also run with the varied gains scaled by these")
+    parser.add_argument("--parameters-from", type=Path, metavar="SCENARIO")
+    parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
+    parser.add_argument("--evaluations", type=int, default=400)
+    parser.add_argument("--relief-margin", type=float, default=10.0, help="bar kept below every relief")
+    args = parser.parse_args()
+
+    names = [n.strip() for n in args.vary.split(",") if n.strip()]
+    try:
+        scenario = load_scenario(args.scenario)
+        inherited = load_scenario(args.parameters_from).parameters if args.parameters_from else {}
+        parameters = {**inherited, **scenario.parameters, **parse_assignments(args.set)}
+        variants = [{}] + [parse_assignments(v.split(",")) for v in args.variant]
+        factors = [1.0] + [float(f) for f in args.gain_factors.split(",") if f.strip()]
+    except ValueError as error:  # a bad --set or --variant, or a scenario file the loader refuses
+        raise SystemExit(str(error)) from None
+    start = {**defaults(names), **{n: parameters[n] for n in names if n in parameters}}
+    if any(value <= 0.0 for value in start.values()):
+        raise SystemExit("--vary: start values must be positive (log-space search): "
+                         + ", ".join(f"{n}={v:g}" for n, v in start.items() if v <= 0.0))
+    objective = Objective(args.scenario, parameters, variants, factors, names, args.relief_margin)
+
+    print(f"{args.scenario}: {len(names)} parameters, {len(variants) * len(factors)} run(s) per evaluation")
+    print(f"{'eval':>5}  {'objective':>8}")
+    x0 = np.log([start[n] for n in names])
+    simplex = np.vstack([x0, x0 + SIMPLEX_STEP * np.eye(len(names))])
+    result = minimize(objective, x0, method="Nelder-Mead",
+                      options={"initial_simplex": simplex, "maxfev": args.evaluations, "xatol": 0.01, "fatol": 0.2})
+    print(f"best objective {result.fun:.2f} after {objective.evaluations} evaluations:")
+    for name, value in zip(names, np.exp(result.x)):
+        print(f'"{name}" = {value:.4g}')
+
+
+if __name__ == "__main__":
+    main()
