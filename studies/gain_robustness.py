@@ -14,11 +14,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 from cosim.machine import ACTUATORS
-from cosim.planning import plan_scenario
+from cosim.planning import Plan, plan_scenario
 from cosim.project import ROOT
 from cosim.run import relief_margins, simulate, tip_errors
-from cosim.scenario import load_scenario
-from cosim.system import load_system
+from cosim.scenario import Scenario, load_scenario
+from cosim.system import System, load_system
 
 GAINS = ("ap", "ai", "ad", "kff", "kpl")
 
@@ -36,17 +36,19 @@ def scaled(gains: dict[str, float], channels: tuple[str, ...], factor: float) ->
     return {name: value * factor for name, value in gains.items() if name.split(".")[1] in channels}
 
 
-def evaluate(job: tuple[Path, dict[str, float]]) -> tuple[float, float, float]:
-    """(largest tip distance in mm, smallest relief margin in bar, largest payload in kg)."""
-    scenario_file, changes = job
-    scenario = load_scenario(scenario_file)
-    plan = plan_scenario(scenario)
-    system = load_system()
-    parameters = {**scenario.parameters, **changes}
+def measure(scenario: Scenario, plan: Plan, system: System, parameters: dict[str, float]) -> tuple[float, float, float]:
+    """One run's (largest tip distance in mm, smallest relief margin in bar, largest payload in kg)."""
     result = simulate(scenario, plan, system, parameters)
     margin = min(relief_margins(system, parameters, result.columns).values())
     payload = result.columns["mechanics.payload.mass"]
     return tip_errors(result, plan)["max_distance"], margin, float(payload.max())
+
+
+def evaluate(job: tuple[Path, dict[str, float]]) -> tuple[float, float, float]:
+    """measure() of the scenario file with these parameter changes (a job for a process pool)."""
+    scenario_file, changes = job
+    scenario = load_scenario(scenario_file)
+    return measure(scenario, plan_scenario(scenario), load_system(), {**scenario.parameters, **changes})
 
 
 def main() -> None:

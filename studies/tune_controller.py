@@ -24,17 +24,16 @@ import numpy as np
 from scipy.optimize import minimize
 
 from cosim.planning import plan_scenario
-from cosim.run import parse_assignments, relief_margins, simulate, tip_errors
+from cosim.run import parse_assignments
 from cosim.scenario import load_scenario
-from cosim.system import load_system
-from gain_robustness import GAINS
+from cosim.system import System, load_system
+from gain_robustness import GAINS, measure
 
 PENALTY_MM_PER_BAR = 10.0
 SIMPLEX_STEP = 0.35  # initial simplex: each parameter x exp(0.35) = x1.42
 
 
-def defaults(names: list[str]) -> dict[str, float]:
-    system = load_system()
+def defaults(system: System, names: list[str]) -> dict[str, float]:
     values = {}
     for name in names:
         instance, _, variable = name.partition(".")
@@ -50,11 +49,12 @@ def scaled(trial: dict[str, float], factor: float) -> dict[str, float]:
 
 
 class Objective:
-    def __init__(self, scenario_file: Path, parameters: dict[str, float], variants: list[dict[str, float]],
-                 factors: list[float], names: list[str], relief_margin: float) -> None:
+    def __init__(self, scenario_file: Path, system: System, parameters: dict[str, float],
+                 variants: list[dict[str, float]], factors: list[float], names: list[str],
+                 relief_margin: float) -> None:
         self.scenario = load_scenario(scenario_file)
         self.plan = plan_scenario(self.scenario)
-        self.system = load_system()
+        self.system = system
         self.parameters, self.variants, self.factors, self.names = parameters, variants, factors, names
         self.relief_margin = relief_margin
         self.evaluations, self.best = 0, np.inf
@@ -65,18 +65,17 @@ class Objective:
         for variant in self.variants:
             run = {**parameters, **variant}
             try:
-                result = simulate(self.scenario, self.plan, self.system, run)
+                distance, margin, _ = measure(self.scenario, self.plan, self.system, run)
             except RuntimeError:  # an FMU failed: this set is unusable
                 return np.inf, np.inf, -np.inf
-            distance = tip_errors(result, self.plan)["max_distance"]
-            margin = min(relief_margins(self.system, run, result.columns).values())
             value = distance + PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin)
             worst = max(worst, (value, distance, margin))
         return worst
 
     def __call__(self, logs: np.ndarray) -> float:
         trial = dict(zip(self.names, np.exp(logs)))
-        value, distance, margin = max(self.score({**self.parameters, **scaled(trial, factor)}) for factor in self.factors)
+        value, distance, margin = max(self.score({**self.parameters, **scaled(trial, factor)})
+                                      for factor in self.factors)
         self.evaluations += 1
         if value < self.best:
             self.best = value
@@ -108,11 +107,12 @@ def main() -> None:
         factors = [1.0] + [float(f) for f in args.gain_factors.split(",") if f.strip()]
     except ValueError as error:  # a bad --set or --variant, or a scenario file the loader refuses
         raise SystemExit(str(error)) from None
-    start = {**defaults(names), **{n: parameters[n] for n in names if n in parameters}}
+    system = load_system()
+    start = {**defaults(system, names), **{n: parameters[n] for n in names if n in parameters}}
     if any(value <= 0.0 for value in start.values()):
         raise SystemExit("--vary: start values must be positive (log-space search): "
                          + ", ".join(f"{n}={v:g}" for n, v in start.items() if v <= 0.0))
-    objective = Objective(args.scenario, parameters, variants, factors, names, args.relief_margin)
+    objective = Objective(args.scenario, system, parameters, variants, factors, names, args.relief_margin)
 
     print(f"{args.scenario}: {len(names)} parameters, {len(variants) * len(factors)} run(s) per evaluation")
     print(f"{'eval':>5}  {'objective':>8}")
