@@ -204,6 +204,23 @@ def test_soil_force_is_the_fundamental_earthmoving_equation(depth, rake_deg, spe
     m.free()
 
 
+def test_soil_force_is_continuous_where_the_horizontal_motion_reverses():
+    """Sinking at 0.1 m/s while the horizontal motion reverses (+-1 um/s), the soil force changes by
+    under 0.1 %: a rake that jumped there (from the blade's 60 deg to 90 deg) made the dig cycle's
+    explicit steps chatter about zero horizontal speed."""
+    q, _ = cutting_state(0.4, 60.0, 0.3)
+    jacobian = kin.default().forward_jacobian(q)[:, [0, 1, 2, 4]]
+    forces = []
+    for vx in (-1e-6, 1e-6):
+        qd = np.zeros(5)
+        qd[[0, 1, 2, 4]] = np.linalg.solve(jacobian, [vx, 0.0, -0.1, 0.0])
+        m = model_exchange_at(q, qd)
+        forces.append(np.array(m.get("soil.force_x", "soil.force_y", "soil.force_z")))
+        m.free()
+    assert np.linalg.norm(forces[0]) > 1e4  # a deep cut: the force is there
+    assert np.linalg.norm(forces[1] - forces[0]) < 1e-3 * np.linalg.norm(forces[0])
+
+
 def test_payload_stops_at_capacity_and_no_force_above_ground():
     """A full bucket takes no more soil; above the surface there is no soil force."""
     q, qd = cutting_state(0.3, 60.0, 0.5)

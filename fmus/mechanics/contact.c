@@ -165,15 +165,13 @@ void soil_cutting(const soil_params *s, const double tip[3], const double tip_ve
         return;
     }
     /* Rake: the blade's angle from the horizontal direction behind the cut (against the horizontal
-     * motion; without one, the blade's own horizontal direction), kept where McKyes' wedge applies. */
-    if (speed_h > 1e-9) {
-        back_x = -tip_velocity[0] / speed_h;
-        back_y = -tip_velocity[1] / speed_h;
-    } else {
-        double blade_h = hypot(blade_up[0], blade_up[1]);
-        back_x = blade_h > 1e-12 ? blade_up[0] / blade_h : 1.0;
-        back_y = blade_h > 1e-12 ? blade_up[1] / blade_h : 0.0;
-    }
+     * motion), kept where McKyes' wedge applies. That direction fades out below the smoothing speed,
+     * so the rake passes continuously through 90 deg when the horizontal motion reverses: a rake
+     * that jumped there made the tip chatter about zero horizontal speed in explicit steps of a
+     * microsecond. */
+    scale = 1.0 / sqrt(speed_h * speed_h + s->smoothing_velocity * s->smoothing_velocity);
+    back_x = -tip_velocity[0] * scale;
+    back_y = -tip_velocity[1] * scale;
     along = blade_up[0] * back_x + blade_up[1] * back_y;
     out->rake = fmin(fmax(atan2(blade_up[2], along), 10.0 * DEG), 90.0 * DEG);
     out->failure = least_force_plane(s, out->depth, out->rake, &per_width);
