@@ -4,7 +4,8 @@ the share of the FMUs' own doStep in it, all measured in one run.
 
     .venv/bin/python bench/master.py [--scenario scenarios/leveling.toml] [--repeats 3]
 
-Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters.
+Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters; the master
+extrapolates the coupling inputs when the scenario's [run] asks for it.
 """
 from __future__ import annotations
 
@@ -19,8 +20,8 @@ from cosim.project import ROOT
 from cosim.scenario import load_scenario
 from cosim.system import load_system
 
-def master_run(system, plan, parameters) -> float:
-    simulation = CoSimulation(system, plan, Settings(), parameters)
+def master_run(system, plan, parameters, extrapolation: bool) -> float:
+    simulation = CoSimulation(system, plan, Settings(extrapolation=extrapolation), parameters)
     try:
         return simulation.run().wall_time
     finally:
@@ -76,13 +77,15 @@ def main() -> None:
     system = load_system()
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
     duration = plan.time[-1] - plan.time[0]
-    master = min(master_run(system, plan, scenario.parameters) for _ in range(args.repeats))
+    extrapolation = scenario.run.extrapolation  # the scenario's own choice; the plain loop has none
+    master = min(master_run(system, plan, scenario.parameters, extrapolation) for _ in range(args.repeats))
     plain, inside = min((plain_loop(system, plan, scenario.parameters) for _ in range(args.repeats)), key=lambda r: r[0])
     fmus = sum(inside.values())
     print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats}")
     print(f"  {'':<40}{'us/step':>10}{'ratio':>8}")
     print(f"  {'plain FMPy loop (lists, one value each)':<40}{plain / steps * 1e6:>10.1f}{1.0:>8.2f}")
-    print(f"  {'cosim.master':<40}{master / steps * 1e6:>10.1f}{master / plain:>8.2f}")
+    name = "cosim.master" + (", linear extrapolation" if extrapolation else "")
+    print(f"  {name:<40}{master / steps * 1e6:>10.1f}{master / plain:>8.2f}")
     for name, seconds in inside.items():
         print(f"  {'  doStep of ' + name:<40}{seconds / steps * 1e6:>10.1f}{seconds / plain:>8.2f}")
     print(f"  master overhead beyond the FMUs' steps: {max(master - fmus, 0.0) / steps * 1e6:.1f} us/step "

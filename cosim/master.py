@@ -29,6 +29,7 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 COUPLED = ("hydraulics", "mechanics")  # stepped every macro step, in this order for Gauss-Seidel
 ALGORITHMS = ("gauss-seidel", "jacobi")
 REFERENCE_SIGNALS = ("reference", "reference_rate", "reference_acceleration", "reference_jerk")  # from the plan
+EXTRAPOLATION_WEIGHTS = np.array([-0.5, 1.5])  # on the values at t - h and t: the value at t + h/2
 
 
 class CoSimulationError(RuntimeError):
@@ -49,7 +50,7 @@ class Settings:
     macro_step: float = 1e-3  # s
     algorithm: str = "gauss-seidel"
     output_interval: float = 0.01  # s
-    extrapolation: bool = False  # linear extrapolation of the coupling inputs over each step
+    extrapolation: bool = False  # the lagging coupling inputs extrapolated half a step ahead (see _exchanges)
 
 
 class Instance:
@@ -306,10 +307,10 @@ class CoSimulation:
             link.offset = width
             width += len(link.values)
         history = np.zeros((steps + 1, width))
-        exchanges = {name: self._exchanges(name) for name in COUPLED}
         steppers = [(self.instances[name], self.instances[name].step_at, self.instances[name].component)
                     for name in COUPLED]
         jacobi = settings.algorithm == "jacobi"
+        exchanges = {name: self._exchanges(name, jacobi, history) for name in COUPLED}
         extrapolate = settings.extrapolation
         base, row_bytes = history.ctypes.data, 8 * width
         started = time.perf_counter()
@@ -325,7 +326,7 @@ class CoSimulation:
             address = base + k * row_bytes
             if k == steps:
                 for name in COUPLED:  # the last values, for the interface's energy
-                    self._exchange(exchanges[name], history, address, k, t, write=False)
+                    self._exchange(exchanges[name], address, k, t, write=False)
                 break
             if k > 0 and k % multiple == 0:
                 # the controller lags one sample: doStep(t - H, H) takes the sample at t from inputs at t
@@ -334,14 +335,14 @@ class CoSimulation:
                 controller.step(t - multiple * h, multiple * h)
             if jacobi:
                 for name in COUPLED:
-                    self._exchange(exchanges[name], history, address, k, t, write=False)
+                    self._exchange(exchanges[name], address, k, t, write=False)
                 for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], history, address, k, t, read=False, extrapolate=extrapolate)
+                    self._exchange(exchanges[name], address, k, t, read=False, extrapolate=extrapolate)
                     if do_step(component, t, h, 1) > 1:
                         instance.step(t, h)  # raises with the FMU's log
             else:
                 for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], history, address, k, t, extrapolate=extrapolate)
+                    self._exchange(exchanges[name], address, k, t, extrapolate=extrapolate)
                     if do_step(component, t, h, 1) > 1:
                         instance.step(t, h)
         wall = time.perf_counter() - started
@@ -353,46 +354,59 @@ class CoSimulation:
             offset += len(names)
         jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
         names = [n for link in coupled for n in link.names]
-        mismatch = self._interface_energy(history, names, jacobi) * h
+        mismatch = self._interface_energy(history, names, jacobi, extrapolate) * h
         return RunResult(times[:row], columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
                          self._parameters)
 
-    def _exchanges(self, target: str) -> list[tuple]:
-        """The target's input links as tuples of what the calls need, resolved once."""
+    def _exchanges(self, target: str, jacobi: bool, history: NDArray[np.float64]) -> list[tuple]:
+        """The target's input links as tuples of what the calls need, resolved once. Extrapolation
+        applies only to a coupled FMU's outputs older than the target's step: both ways for Jacobi,
+        for Gauss-Seidel the mechanics' motion into the hydraulics, which steps first (the mechanics
+        then has the hydraulics' forces at the step's end, and the controller's commands are held
+        between its samples). For those links, the link's columns of the history and its buffer."""
+        def lagging(link: Link) -> bool:
+            source = link.source.name
+            return source in COUPLED and (jacobi or COUPLED.index(source) > COUPLED.index(target))
         return [(link, link.source.get_at, link.source.component, ctypes.addressof(link.source_refs),
                  link.target.set_at, link.target.component, ctypes.addressof(link.target_refs), len(link.values),
-                 8 * link.offset, ctypes.addressof(link.values)) for link in self._links[target]]
+                 8 * link.offset, ctypes.addressof(link.values),
+                 (history[:, link.offset:link.offset + len(link.values)], np.frombuffer(link.values, dtype=np.float64))
+                 if lagging(link) else None)
+                for link in self._links[target]]
 
     @staticmethod
-    def _exchange(exchanges: list[tuple], history: NDArray[np.float64], row: int, k: int, t: float,
+    def _exchange(exchanges: list[tuple], row: int, k: int, t: float,
                   read: bool = True, write: bool = True, extrapolate: bool = False) -> None:
         """Read the sources' outputs into row k of the history (at address row), and give them to the
         target from there."""
-        for link, get, source, source_refs, put, target, target_refs, n, offset, scratch in exchanges:
+        for link, get, source, source_refs, put, target, target_refs, n, offset, scratch, lagging in exchanges:
             if read and get(source, source_refs, n, row + offset) > 1:
                 link.source.get(link.source_refs, link.values, t)  # raises with the FMU's log
             values = row + offset
-            if write and extrapolate and k >= 2:
+            if write and extrapolate and lagging is not None and k >= 1:
                 # half a step ahead on the line through the last two values: the mean over the step
-                columns = slice(link.offset, link.offset + n)
-                latest = k if read else k - 1
-                link_values = np.frombuffer(link.values, dtype=np.float64)
-                link_values[:] = 1.5 * history[latest, columns] - 0.5 * history[latest - 1, columns]
+                past, extrapolated = lagging
+                np.dot(EXTRAPOLATION_WEIGHTS, past[k - 1:k + 1], out=extrapolated)
                 values = scratch
             if write and put(target, target_refs, n, values) > 1:
                 link.target.set(link.target_refs, link.values, t)  # raises with the FMU's log
 
     @staticmethod
-    def _interface_energy(history: NDArray[np.float64], names: list[str], jacobi: bool) -> float:
+    def _interface_energy(history: NDArray[np.float64], names: list[str], jacobi: bool, extrapolate: bool) -> float:
         """Sum over the macro steps of the hydraulic port power (its forces at the step's end times the
         velocities it was given) minus the mechanical port power (the forces it was given times its
         velocities at the step's end), in W; times the step it is the energy mismatch."""
         forces = [names.index(f"mechanics.{c}.force") for c in CYLINDERS] + [names.index("mechanics.swing.torque")]
         speeds = [names.index(f"hydraulics.{c}.velocity") for c in CYLINDERS] + [names.index("hydraulics.swing.speed")]
         f, v = history[:, forces], history[:, speeds]
+        given_f, given_v = f, v  # what each side was given: row k, or half a step ahead of it
+        if extrapolate:
+            given_v = np.vstack([v[:1], 1.5 * v[1:] - 0.5 * v[:-1]])
+            if jacobi:
+                given_f = np.vstack([f[:1], 1.5 * f[1:] - 0.5 * f[:-1]])
         # Gauss-Seidel reads the forces after the hydraulics' step: row k holds them at the step's end
         hydraulic_force = f[1:] if jacobi else f[:-1]
-        return float(np.sum(hydraulic_force * v[:-1]) - np.sum(f[:-1] * v[1:]))
+        return float(np.sum(hydraulic_force * given_v[:-1]) - np.sum(given_f[:-1] * v[1:]))
 
     def _record(self, table, row, refs, values, t) -> None:
         offset = 0

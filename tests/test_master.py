@@ -93,13 +93,17 @@ def test_half_macro_step_and_jacobi_agree(system, short_leveling):
     assert moved > 0.5  # it did travel the line
 
 
-def test_interface_energy_mismatch_is_small(system, short_leveling):
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_interface_energy_mismatch_is_small(system, short_leveling, algorithm):
     """What the hydraulics deliver and what the mechanics receive at the cylinders differ by under
-    1e-3 of the pump's energy over the run."""
-    result = run(system, short_leveling)
-    pump = result.columns["hydraulics.pump.energy"][-1]
+    1e-4 of the pump's energy over the run; extrapolating the lagging inputs half a step ahead (the
+    mean over the step) at least halves that, counted with the values each side was given."""
+    held = run(system, short_leveling, Settings(algorithm=algorithm))
+    extrapolated = run(system, short_leveling, Settings(algorithm=algorithm, extrapolation=True))
+    pump = held.columns["hydraulics.pump.energy"][-1]
     assert pump > 1e3
-    assert abs(result.interface_energy_mismatch) < 1e-3 * pump
+    assert 0.0 < abs(held.interface_energy_mismatch) < 1e-4 * pump
+    assert abs(extrapolated.interface_energy_mismatch) < 0.6 * abs(held.interface_energy_mismatch)
 
 
 def test_unknown_parameter_lists_near_matches(system, short_leveling):
