@@ -52,6 +52,8 @@ def main() -> None:
         scenario = load_scenario(args.scenario)
     except ValueError as error:
         raise SystemExit(str(error)) from None
+    if not 0.0 < args.reference_step < min(step for step, _ in CASES):
+        raise SystemExit(f"--reference-step {args.reference_step:g} s: must lie in (0, {min(s for s, _ in CASES):g}) s")
     plan = plan_scenario(scenario)
     jobs = [(args.scenario, changes, args.reference_step, False)] + [(args.scenario, changes, s, x) for s, x in CASES]
     with ProcessPoolExecutor(args.workers) as pool:
@@ -59,7 +61,8 @@ def main() -> None:
     print(f"{args.scenario.name}: largest tip distance from the {label(args.reference_step, False)} run [mm] "
           f"(its own largest tip error {reference_error:.1f} mm)")
     print(f"  {'phase':<24}" + "".join(f"{label(s, x):>16}" for s, x in CASES))
-    distances = [np.linalg.norm(tip - reference, axis=1) * 1e3 for _, tip, _ in runs]
+    distances = [np.linalg.norm(np.column_stack([np.interp(time, t, tip[:, i]) for i in range(3)]) - reference,
+                                axis=1) * 1e3 for t, tip, _ in runs]
     for i, name in enumerate(plan.phase_names):
         inside = (time > plan.keypoint_times[i]) & (time <= plan.keypoint_times[i + 1])
         print(f"  {name:<24}" + "".join(f"{d[inside].max():>16.2f}" for d in distances))

@@ -216,7 +216,7 @@ def test_leveling_meets_its_targets(system):
 def test_dig_cycle_holds_what_it_reached(system):
     """The dig cycle with the scenario's tuned controller (README, "Measured"): the seven phases
     run, at least 800 kg is lifted, swung and dumped, no relief valve is reached, and the tip stays
-    within 31 mm of the plan outside soil contact (29.6 mm when tuned, the issue's target 30 mm; the
+    within 31 mm of the plan outside soil contact (29.3 mm when tuned, the issue's target 30 mm; the
     margin is for another libm's last digits, which move the cycle by about 1 mm)."""
     from cosim.planning import plan_scenario
     from cosim.run import relief_margins, simulate, tip_errors
