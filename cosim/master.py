@@ -399,11 +399,11 @@ class CoSimulation:
         forces = [names.index(f"mechanics.{c}.force") for c in CYLINDERS] + [names.index("mechanics.swing.torque")]
         speeds = [names.index(f"hydraulics.{c}.velocity") for c in CYLINDERS] + [names.index("hydraulics.swing.speed")]
         f, v = history[:, forces], history[:, speeds]
-        given_f, given_v = f, v  # what each side was given: row k, or half a step ahead of it
-        if extrapolate:
-            given_v = np.vstack([v[:1], 1.5 * v[1:] - 0.5 * v[:-1]])
-            if jacobi:
-                given_f = np.vstack([f[:1], 1.5 * f[1:] - 0.5 * f[:-1]])
+        def ahead(x: NDArray[np.float64]) -> NDArray[np.float64]:  # what _exchange gives from row 1 on
+            return np.vstack([x[:1], EXTRAPOLATION_WEIGHTS[0] * x[:-1] + EXTRAPOLATION_WEIGHTS[1] * x[1:]])
+        # what each side was given: row k, or half a step ahead of it
+        given_v = ahead(v) if extrapolate else v
+        given_f = ahead(f) if extrapolate and jacobi else f
         # Gauss-Seidel reads the forces after the hydraulics' step: row k holds them at the step's end
         hydraulic_force = f[1:] if jacobi else f[:-1]
         return float(np.sum(hydraulic_force * given_v[:-1]) - np.sum(given_f[:-1] * v[1:]))
