@@ -9,15 +9,17 @@ best set as TOML lines for the scenario's [parameters].
         --parameters-from scenarios/dig_cycle.toml \\
         --vary controller.swing.ap,controller.swing.ai,controller.swing.kpl \\
         --variant mechanics.initial.payload=0 [--gain-factors 0.85,1.15] [--evaluations 400] \\
-        [--set name=value ...]
+        [--set name=value ...] [--workers 2]
 
 The runs take the [parameters] of --parameters-from (the scenario being tuned, when the one run is
 an isolated part of it), then the scenario's own, then --set. Start values are those, else the
-FMU's defaults; all must be positive.
+FMU's defaults; all must be positive. The runs of one evaluation (variants times gain factors)
+share --workers processes.
 """
 from __future__ import annotations
 
 import argparse
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -48,34 +50,47 @@ def scaled(trial: dict[str, float], factor: float) -> dict[str, float]:
     return {name: value * factor if name.rsplit(".", 1)[-1] in GAINS else value for name, value in trial.items()}
 
 
+_worker: dict = {}  # what each worker process loads once: the scenario, its plan, the system
+
+
+def start_worker(scenario_file: Path) -> None:
+    scenario = load_scenario(scenario_file)
+    _worker.update(scenario=scenario, plan=plan_scenario(scenario), system=load_system())
+
+
+def measure_run(parameters: dict[str, float]) -> tuple[float, float] | None:
+    """(largest tip distance in mm, smallest relief margin in bar) of one run; None if an FMU failed."""
+    try:
+        distance, margin, _ = measure(_worker["scenario"], _worker["plan"], _worker["system"], parameters)
+    except RuntimeError:
+        return None
+    return distance, margin
+
+
 class Objective:
-    def __init__(self, scenario_file: Path, system: System, parameters: dict[str, float],
-                 variants: list[dict[str, float]], factors: list[float], names: list[str],
-                 relief_margin: float) -> None:
-        self.scenario = load_scenario(scenario_file)
-        self.plan = plan_scenario(self.scenario)
-        self.system = system
+    def __init__(self, pool: ProcessPoolExecutor, parameters: dict[str, float], variants: list[dict[str, float]],
+                 factors: list[float], names: list[str], relief_margin: float) -> None:
+        self.pool = pool
         self.parameters, self.variants, self.factors, self.names = parameters, variants, factors, names
         self.relief_margin = relief_margin
         self.evaluations, self.best = 0, np.inf
 
-    def score(self, parameters: dict[str, float]) -> tuple[float, float, float]:
-        """(objective, largest tip distance in mm, smallest relief margin in bar), worst variant."""
+    def score(self, trial: dict[str, float]) -> tuple[float, float, float]:
+        """(objective, largest tip distance in mm, smallest relief margin in bar) of the worst run
+        over the gain factors and variants; infinite if an FMU failed in any."""
+        runs = [{**self.parameters, **scaled(trial, factor), **variant}
+                for factor in self.factors for variant in self.variants]
         worst = (0.0, 0.0, np.inf)
-        for variant in self.variants:
-            run = {**parameters, **variant}
-            try:
-                distance, margin, _ = measure(self.scenario, self.plan, self.system, run)
-            except RuntimeError:  # an FMU failed: this set is unusable
+        for result in self.pool.map(measure_run, runs):
+            if result is None:  # this set is unusable
                 return np.inf, np.inf, -np.inf
-            value = distance + PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin)
-            worst = max(worst, (value, distance, margin))
+            distance, margin = result
+            worst = max(worst, (distance + PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin), distance, margin))
         return worst
 
     def __call__(self, logs: np.ndarray) -> float:
         trial = dict(zip(self.names, np.exp(logs)))
-        value, distance, margin = max(self.score({**self.parameters, **scaled(trial, factor)})
-                                      for factor in self.factors)
+        value, distance, margin = self.score(trial)
         self.evaluations += 1
         if value < self.best:
             self.best = value
@@ -96,6 +111,7 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="NAME=VALUE")
     parser.add_argument("--evaluations", type=int, default=400)
     parser.add_argument("--relief-margin", type=float, default=10.0, help="bar kept below every relief")
+    parser.add_argument("--workers", type=int, default=2, help="processes for the runs of one evaluation")
     args = parser.parse_args()
 
     names = [n.strip() for n in args.vary.split(",") if n.strip()]
@@ -112,14 +128,18 @@ def main() -> None:
     if any(value <= 0.0 for value in start.values()):
         raise SystemExit("--vary: start values must be positive (log-space search): "
                          + ", ".join(f"{n}={v:g}" for n, v in start.items() if v <= 0.0))
-    objective = Objective(args.scenario, system, parameters, variants, factors, names, args.relief_margin)
+    if args.workers < 1:
+        raise SystemExit(f"--workers {args.workers}: must be at least 1")
 
     print(f"{args.scenario}: {len(names)} parameters, {len(variants) * len(factors)} run(s) per evaluation")
     print(f"{'eval':>5}  {'objective':>8}")
     x0 = np.log([start[n] for n in names])
     simplex = np.vstack([x0, x0 + SIMPLEX_STEP * np.eye(len(names))])
-    result = minimize(objective, x0, method="Nelder-Mead",
-                      options={"initial_simplex": simplex, "maxfev": args.evaluations, "xatol": 0.01, "fatol": 0.2})
+    with ProcessPoolExecutor(args.workers, initializer=start_worker, initargs=(args.scenario,)) as pool:
+        objective = Objective(pool, parameters, variants, factors, names, args.relief_margin)
+        result = minimize(objective, x0, method="Nelder-Mead",
+                          options={"initial_simplex": simplex, "maxfev": args.evaluations, "xatol": 0.01,
+                                   "fatol": 0.2})
     print(f"best objective {result.fun:.2f} after {objective.evaluations} evaluations:")
     for name, value in zip(names, np.exp(result.x)):
         print(f'"{name}" = {value:.4g}')
