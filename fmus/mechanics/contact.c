@@ -153,7 +153,7 @@ void soil_cutting(const soil_params *s, const double tip[3], const double tip_ve
 {
     double speed_h = hypot(tip_velocity[0], tip_velocity[1]);
     double speed = sqrt(speed_h * speed_h + tip_velocity[2] * tip_velocity[2]);
-    double back_x, back_y, along, per_width, scale, smoothing;
+    double back_x, back_y, along, per_width, scale, smoothing, inverse_speed_h;
     int k;
     out->depth = fmax(0.0, ground_height(s, tip[0]) - tip[2]);
     out->magnitude = 0.0;
@@ -169,9 +169,9 @@ void soil_cutting(const soil_params *s, const double tip[3], const double tip_ve
      * so the rake passes continuously through 90 deg when the horizontal motion reverses: a rake
      * that jumped there made the tip chatter about zero horizontal speed in explicit steps of a
      * microsecond. */
-    scale = 1.0 / sqrt(speed_h * speed_h + s->smoothing_velocity * s->smoothing_velocity);
-    back_x = -tip_velocity[0] * scale;
-    back_y = -tip_velocity[1] * scale;
+    inverse_speed_h = 1.0 / sqrt(speed_h * speed_h + s->smoothing_velocity * s->smoothing_velocity);
+    back_x = -tip_velocity[0] * inverse_speed_h;
+    back_y = -tip_velocity[1] * inverse_speed_h;
     along = blade_up[0] * back_x + blade_up[1] * back_y;
     out->rake = fmin(fmax(atan2(blade_up[2], along), 10.0 * DEG), 90.0 * DEG);
     out->failure = least_force_plane(s, out->depth, out->rake, &per_width);
