@@ -14,7 +14,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .kinematics import Kinematics
 from .kinematics import default as default_kinematics
-from .project import build_dir
+from .project import shared_library
 
 _DOUBLES = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _TERMS_SIZE = 47
@@ -34,10 +34,7 @@ class Dynamics:
     """The equations over the machine compiled into the library."""
 
     def __init__(self, kinematics: Kinematics | None = None):
-        path = build_dir() / "lib" / "libexcavator_mechanics.so"
-        if not path.is_file():
-            raise FileNotFoundError(f"{path} is missing: build the C code first (`make build` or `excavator build`)")
-        self._lib = ctypes.CDLL(str(path))
+        self._lib = ctypes.CDLL(str(shared_library("mechanics")))
         self._lib.mech_params_size.restype = ctypes.c_size_t
         self._lib.mech_params_default.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         self._lib.mech_equations_flat.argtypes = [ctypes.c_void_p, ctypes.c_double, _DOUBLES, _DOUBLES, _DOUBLES]

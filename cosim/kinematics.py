@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .project import kinematics_library
+from .project import shared_library
 
 N_JOINTS = 5
 N_ACTUATORS = 5
@@ -91,7 +91,7 @@ class Kinematics:
     """The maps over the machine compiled into the library (scenarios/machine.toml at build time)."""
 
     def __init__(self, library: str | Path | None = None):
-        self._lib = ctypes.CDLL(str(library or kinematics_library()))
+        self._lib = ctypes.CDLL(str(library or shared_library("kinematics")))
         _declare(self._lib)
         self._geometry = ctypes.create_string_buffer(self._lib.exc_geometry_size())
         why = _Violation()

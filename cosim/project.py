@@ -1,4 +1,4 @@
-"""Where the project's files are: the machine file, the build tree, the shared library."""
+"""Where the project's files are: the machine file, the build tree, the shared libraries."""
 from __future__ import annotations
 
 import os
@@ -13,8 +13,9 @@ def build_dir() -> Path:
     return Path(os.environ.get("EXCAVATOR_BUILD_DIR", ROOT / "build"))
 
 
-def kinematics_library() -> Path:
-    path = build_dir() / "lib" / "libexcavator_kinematics.so"
+def shared_library(name: str) -> Path:
+    """build/lib/libexcavator_<name>.so, which the CMake build makes for the Python side."""
+    path = build_dir() / "lib" / f"libexcavator_{name}.so"
     if not path.is_file():
         raise FileNotFoundError(f"{path} is missing: build the C code first (`make build` or `excavator build`)")
     return path
