@@ -1,8 +1,9 @@
 """The co-simulation master: the three FMUs through FMPy's FMU2Slave, coupled at a fixed macro step
 by Gauss-Seidel (default) or Jacobi, the controller fed from the plan at its own sample time.
 
-The step path makes FMI calls through the FMUs' ctypes functions on buffers allocated once; results
-go into a preallocated NumPy array at the output interval.
+Between controller samples and records the coupled FMUs' macro steps run in C (cosim.coupling), on
+buffers allocated once; the controller's samples and the records are FMI calls from here, the records
+into a preallocated NumPy array at the output interval.
 """
 from __future__ import annotations
 
@@ -20,6 +21,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, 
 from fmpy.logging import addLoggerProxy
 from numpy.typing import NDArray
 
+from .coupling import StepLoop
 from .dynamics import default as default_dynamics
 from .machine import ACTUATORS, CYLINDERS, load_machine
 from .planning import Plan
@@ -50,7 +52,7 @@ class Settings:
     macro_step: float = 1e-3  # s
     algorithm: str = "gauss-seidel"
     output_interval: float = 0.01  # s
-    extrapolation: bool = False  # the lagging coupling inputs extrapolated half a step ahead (see _exchanges)
+    extrapolation: bool = False  # the lagging coupling inputs extrapolated half a step ahead (see _lagging)
 
 
 class Instance:
@@ -66,16 +68,9 @@ class Instance:
         self._callbacks = self._make_callbacks()
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=False)
         functions = self.fmu._functions
-        self.component = self.fmu.component
+        self.component, self.dll = self.fmu.component, self.fmu.dll
         self._get_real, self._set_real = functions["fmi2GetReal"], functions["fmi2SetReal"]
         self._do_step = functions["fmi2DoStep"]
-        # the step path's own prototypes, taking plain addresses: values go straight to and from
-        # the run's arrays, with no conversion or copy on the way
-        address = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)
-        self.get_at = address(("fmi2GetReal", self.fmu.dll))
-        self.set_at = address(("fmi2SetReal", self.fmu.dll))
-        self.step_at = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int)(
-            ("fmi2DoStep", self.fmu.dll))
 
     def _make_callbacks(self) -> fmi2CallbackFunctions:
         def logger(_environment, _instance, status, category, message):
@@ -307,15 +302,15 @@ class CoSimulation:
             link.offset = width
             width += len(link.values)
         history = np.zeros((steps + 1, width))
-        steppers = [(self.instances[name], self.instances[name].step_at, self.instances[name].component)
-                    for name in COUPLED]
         jacobi = settings.algorithm == "jacobi"
-        exchanges = {name: self._exchanges(name, jacobi, history) for name in COUPLED}
         extrapolate = settings.extrapolation
-        base, row_bytes = history.ctypes.data, 8 * width
+        loop = StepLoop([(self.instances[name], self._links[name]) for name in COUPLED],
+                        lambda link: self._lagging(link, jacobi), jacobi, extrapolate, EXTRAPOLATION_WEIGHTS,
+                        t0, h, history)
         started = time.perf_counter()
         row = 0
-        for k in range(steps + 1):
+        k = 0
+        while True:
             t = t0 + k * h
             if k % every == 0:
                 self._record(table, row, record_refs, record_values, t)
@@ -323,28 +318,18 @@ class CoSimulation:
                 row += 1
                 if progress is not None:
                     progress((t - t0) / max(t_end - t0, 1e-12))
-            address = base + k * row_bytes
             if k == steps:
-                for name in COUPLED:  # the last values, for the interface's energy
-                    self._exchange(exchanges[name], address, k, t, write=False)
+                loop.read(k)  # the last values, for the interface's energy
                 break
             if k > 0 and k % multiple == 0:
                 # the controller lags one sample: doStep(t - H, H) takes the sample at t from inputs at t
                 self._pull("controller", t)
                 self._set_references(k // multiple)
                 controller.step(t - multiple * h, multiple * h)
-            if jacobi:
-                for name in COUPLED:
-                    self._exchange(exchanges[name], address, k, t, write=False)
-                for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], address, k, t, read=False, extrapolate=extrapolate)
-                    if do_step(component, t, h, 1) > 1:
-                        instance.step(t, h)  # raises with the FMU's log
-            else:
-                for name, (instance, do_step, component) in zip(COUPLED, steppers):
-                    self._exchange(exchanges[name], address, k, t, extrapolate=extrapolate)
-                    if do_step(component, t, h, 1) > 1:
-                        instance.step(t, h)
+            # the coupled FMUs alone up to the next sample or record, in one call
+            following = min(steps, (k // multiple + 1) * multiple, (k // every + 1) * every)
+            loop.steps(k, following)
+            k = following
         wall = time.perf_counter() - started
         columns = {}
         offset = 0
@@ -358,38 +343,14 @@ class CoSimulation:
         return RunResult(times[:row], columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
                          self._parameters)
 
-    def _exchanges(self, target: str, jacobi: bool, history: NDArray[np.float64]) -> list[tuple]:
-        """The target's input links as tuples of what the calls need, resolved once. Extrapolation
-        applies only to a coupled FMU's outputs older than the target's step: both ways for Jacobi,
-        for Gauss-Seidel the mechanics' motion into the hydraulics, which steps first (the mechanics
-        then has the hydraulics' forces at the step's end, and the controller's commands are held
-        between its samples). For those links, the link's columns of the history and its buffer."""
-        def lagging(link: Link) -> bool:
-            source = link.source.name
-            return source in COUPLED and (jacobi or COUPLED.index(source) > COUPLED.index(target))
-        return [(link, link.source.get_at, link.source.component, ctypes.addressof(link.source_refs),
-                 link.target.set_at, link.target.component, ctypes.addressof(link.target_refs), len(link.values),
-                 8 * link.offset, ctypes.addressof(link.values),
-                 (history[:, link.offset:link.offset + len(link.values)], np.frombuffer(link.values, dtype=np.float64))
-                 if lagging(link) else None)
-                for link in self._links[target]]
-
     @staticmethod
-    def _exchange(exchanges: list[tuple], row: int, k: int, t: float,
-                  read: bool = True, write: bool = True, extrapolate: bool = False) -> None:
-        """Read the sources' outputs into row k of the history (at address row), and give them to the
-        target from there."""
-        for link, get, source, source_refs, put, target, target_refs, n, offset, scratch, lagging in exchanges:
-            if read and get(source, source_refs, n, row + offset) > 1:
-                link.source.get(link.source_refs, link.values, t)  # raises with the FMU's log
-            values = row + offset
-            if write and extrapolate and lagging is not None and k >= 1:
-                # half a step ahead on the line through the last two values: the mean over the step
-                past, extrapolated = lagging
-                np.dot(EXTRAPOLATION_WEIGHTS, past[k - 1:k + 1], out=extrapolated)
-                values = scratch
-            if write and put(target, target_refs, n, values) > 1:
-                link.target.set(link.target_refs, link.values, t)  # raises with the FMU's log
+    def _lagging(link: Link, jacobi: bool) -> bool:
+        """Whether the link's values are older than its target's step, which is where extrapolation
+        applies: a coupled FMU's outputs both ways for Jacobi; for Gauss-Seidel the mechanics' motion
+        into the hydraulics, which steps first (the mechanics then has the hydraulics' forces at the
+        step's end, and the controller's commands are held between its samples)."""
+        source = link.source.name
+        return source in COUPLED and (jacobi or COUPLED.index(source) > COUPLED.index(link.target.name))
 
     @staticmethod
     def _interface_energy(history: NDArray[np.float64], names: list[str], jacobi: bool, extrapolate: bool) -> float:
@@ -399,7 +360,7 @@ class CoSimulation:
         forces = [names.index(f"mechanics.{c}.force") for c in CYLINDERS] + [names.index("mechanics.swing.torque")]
         speeds = [names.index(f"hydraulics.{c}.velocity") for c in CYLINDERS] + [names.index("hydraulics.swing.speed")]
         f, v = history[:, forces], history[:, speeds]
-        def ahead(x: NDArray[np.float64]) -> NDArray[np.float64]:  # what _exchange gives from row 1 on
+        def ahead(x: NDArray[np.float64]) -> NDArray[np.float64]:  # what the step loop gives from row 1 on
             return np.vstack([x[:1], EXTRAPOLATION_WEIGHTS[0] * x[:-1] + EXTRAPOLATION_WEIGHTS[1] * x[1:]])
         # what each side was given: row k, or half a step ahead of it
         given_v = ahead(v) if extrapolate else v

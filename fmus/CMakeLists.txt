@@ -37,6 +37,11 @@ set_target_properties(kinematics_static PROPERTIES POSITION_INDEPENDENT_CODE ON)
 target_compile_definitions(excavator_kinematics PRIVATE EXC_KINEMATICS_SHARED)
 set_target_properties(excavator_kinematics PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
+# The co-simulation master's step loop, for cosim.master (ctypes).
+add_library(excavator_coupling SHARED common/coupling.c)
+target_include_directories(excavator_coupling PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2)
+set_target_properties(excavator_coupling PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
 # FMUs. add_fmu(NAME <modelIdentifier> SOURCES <model .c files> [LIBRARIES <static libraries>]
 #               [OUTPUT_DIRECTORY <dir, default build/fmus>])
 # builds build/fmus/<NAME>.fmu from a model written against fmus/common/fmu_model.h:

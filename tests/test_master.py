@@ -12,7 +12,9 @@ import numpy as np
 import pytest
 
 from cosim import kinematics as kin
-from cosim.master import CoSimulation, CoSimulationError, ParameterError, Settings, holding_pressures
+from cosim.machine import ACTUATORS
+from cosim.master import (EXTRAPOLATION_WEIGHTS, REFERENCE_SIGNALS, CoSimulation, CoSimulationError, ParameterError,
+                          Settings, holding_pressures)
 from cosim.planning import plan_path
 from cosim.project import ROOT
 from cosim.scenario import KeyPoint, load_scenario
@@ -104,6 +106,76 @@ def test_interface_energy_mismatch_is_small(system, short_leveling, algorithm):
     assert pump > 1e3
     assert 0.0 < abs(held.interface_energy_mismatch) < 1e-4 * pump
     assert abs(extrapolated.interface_energy_mismatch) < 0.6 * abs(held.interface_energy_mismatch)
+
+
+def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) -> dict[str, float]:
+    """The master's scheme written out with FMPy's list calls, one value at a time, after the
+    docstrings of cosim.master: the outputs of every FMU at the plan's end."""
+    fmus = {name: instance.fmu for name, instance in simulation.instances.items()}
+    ref = {name: {n: v.valueReference for n, v in instance.variables.items()}
+           for name, instance in simulation.instances.items()}
+    inputs = {name: [c for c in simulation.system.connections if c.end_component == name]
+              for name in ("controller", "hydraulics", "mechanics")}
+
+    def value(c) -> float:
+        return fmus[c.start_component].getReal([ref[c.start_component][c.start_variable]])[0]
+
+    def give(c, x: float) -> None:
+        fmus[c.end_component].setReal([ref[c.end_component][c.end_variable]], [x])
+
+    def lagging(c) -> bool:  # older than the target's step: the mechanics' motion for Gauss-Seidel
+        return c.start_component == "mechanics" or (algorithm == "jacobi" and c.start_component == "hydraulics")
+
+    h, multiple = simulation.settings.macro_step, simulation.controller_multiple
+    plan = simulation.plan
+    t0, steps = float(plan.time[0]), int(round((plan.time[-1] - plan.time[0]) / h))
+    references = [ref["controller"][f"{a}.{s}"] for s in REFERENCE_SIGNALS for a in ACTUATORS]
+    previous: dict[tuple[str, str], float] = {}
+    for k in range(steps):
+        t = t0 + k * h
+        if k > 0 and k % multiple == 0:
+            for c in inputs["controller"]:
+                give(c, value(c))
+            fmus["controller"].setReal(references, list(simulation._references[k // multiple]))
+            fmus["controller"].doStep(t - multiple * h, multiple * h)
+        both = inputs["hydraulics"] + inputs["mechanics"]
+        read = {(c.end_component, c.end_variable): value(c) for c in both} if algorithm == "jacobi" else {}
+        for name in ("hydraulics", "mechanics"):
+            if algorithm == "gauss-seidel":  # after the FMUs before it have stepped
+                read.update({(c.end_component, c.end_variable): value(c) for c in inputs[name]})
+            for c in inputs[name]:
+                key = (c.end_component, c.end_variable)
+                x = read[key]
+                if extrapolation and lagging(c) and k >= 1:
+                    x = EXTRAPOLATION_WEIGHTS[0] * previous[key] + EXTRAPOLATION_WEIGHTS[1] * x
+                give(c, x)
+            fmus[name].doStep(t, h)
+        previous = read
+    return {f"{name}.{n}": fmus[name].getReal([v.valueReference])[0]
+            for name, instance in simulation.instances.items()
+            for n, v in instance.variables.items() if v.causality == "output" and v.type == "Real"}
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("extrapolation", [False, True])
+def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, extrapolation):
+    """The master's step loop (in C) ends 1 s of the leveling in exactly the state that the same
+    scheme written out with FMPy's list calls reaches, to the last bit."""
+    start = short_leveling.tip[0, :3]
+    scenario = load_scenario(LEVELING)
+    points = (KeyPoint(0.0, start, None), KeyPoint(1.0, start + np.array([-0.15, 0.0, 0.0]), None))
+    plan = plan_path(dataclasses.replace(scenario.plan, keypoints=points), "one second", kin.default())
+    settings = Settings(algorithm=algorithm, extrapolation=extrapolation)
+    master = run(system, plan, settings)
+    simulation = CoSimulation(system, plan, settings, NO_SOIL)
+    try:
+        plain = plain_loop(simulation, algorithm, extrapolation)
+    finally:
+        simulation.free()
+    assert master.time[-1] == pytest.approx(1.0)
+    assert plain["mechanics.tip.x"] != master.columns["mechanics.tip.x"][0]  # it moved
+    different = {name: (plain[name], column[-1]) for name, column in master.columns.items() if plain[name] != column[-1]}
+    assert not different
 
 
 def test_unknown_parameter_lists_near_matches(system, short_leveling):

@@ -1,0 +1,125 @@
+"""The master's coupled macro steps in C (fmus/common/coupling.h, build/lib/libexcavator_coupling.so):
+the exchanges and doSteps of the hydraulics and the mechanics between two controller samples in one
+call, instead of a dozen ctypes calls per macro step from Python."""
+from __future__ import annotations
+
+import ctypes
+from functools import lru_cache
+from typing import Callable, Protocol, Sequence
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .project import shared_library
+
+FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")  # coupling_function
+
+
+class _Link(ctypes.Structure):
+    _fields_ = [("source", ctypes.c_void_p), ("get", ctypes.c_void_p), ("source_refs", ctypes.c_void_p),
+                ("target", ctypes.c_void_p), ("set", ctypes.c_void_p), ("target_refs", ctypes.c_void_p),
+                ("count", ctypes.c_size_t), ("column", ctypes.c_size_t), ("lagging", ctypes.c_int)]
+
+
+class _Stage(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("first_link", ctypes.c_size_t), ("link_count", ctypes.c_size_t)]
+
+
+class _Failure(ctypes.Structure):
+    _fields_ = [("step", ctypes.c_long), ("status", ctypes.c_int), ("function", ctypes.c_int),
+                ("stage", ctypes.c_int), ("link", ctypes.c_int)]
+
+
+class _Run(ctypes.Structure):
+    _fields_ = [("stages", ctypes.c_void_p), ("stage_count", ctypes.c_size_t), ("links", ctypes.c_void_p),
+                ("jacobi", ctypes.c_int), ("extrapolate", ctypes.c_int), ("weights", ctypes.c_double * 2),
+                ("start_time", ctypes.c_double), ("macro_step", ctypes.c_double),
+                ("history", ctypes.c_void_p), ("width", ctypes.c_size_t), ("scratch", ctypes.c_void_p),
+                ("failure", _Failure)]
+
+
+class FMU(Protocol):
+    """What the loop needs of an FMU instance (cosim.master.Instance)."""
+    component: int
+    dll: ctypes.CDLL
+
+    def check(self, function: str, status: int, time_s: float) -> None: ...
+
+
+class Input(Protocol):
+    """One link into a stepped FMU (cosim.master.Link)."""
+    source: FMU
+    target: FMU
+    source_refs: ctypes.Array
+    target_refs: ctypes.Array
+    offset: int  # its first column in the history
+
+
+@lru_cache(maxsize=1)
+def _library() -> ctypes.CDLL:
+    library = ctypes.CDLL(str(shared_library("coupling")))
+    for function in (library.coupling_steps, library.coupling_read):
+        function.restype = ctypes.c_int
+    library.coupling_steps.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
+    library.coupling_read.argtypes = [ctypes.c_void_p, ctypes.c_long]
+    return library
+
+
+def _address(dll: ctypes.CDLL, function: str) -> int:
+    return ctypes.cast(getattr(dll, function), ctypes.c_void_p).value
+
+
+class StepLoop:
+    """Macro steps over the stepped FMUs, in order, each with its input links; every value given goes
+    through a row of the history (one row per macro step, `offset` of each link its first column).
+    lagging(link): the link's values are older than its target's step, so extrapolation applies."""
+
+    def __init__(self, stages: Sequence[tuple[FMU, Sequence[Input]]], lagging: Callable[[Input], bool],
+                 jacobi: bool, extrapolate: bool, weights: NDArray[np.float64], start_time: float,
+                 macro_step: float, history: NDArray[np.float64]):
+        if not (history.flags.c_contiguous and history.dtype == np.float64):
+            raise ValueError("the history must be a C-contiguous float64 array")
+        self._history = history  # the C side writes into it: kept alive with the loop
+        self._scratch = np.zeros(history.shape[1])
+        self._stage_fmus = [fmu for fmu, _ in stages]
+        self._inputs = [link for _, links in stages for link in links]
+        self._links = (_Link * len(self._inputs))()
+        self._stages = (_Stage * len(stages))()
+        index = 0
+        for s, (fmu, links) in enumerate(stages):
+            self._stages[s] = _Stage(fmu.component, _address(fmu.dll, "fmi2DoStep"), index, len(links))
+            for link in links:
+                self._links[index] = _Link(link.source.component, _address(link.source.dll, "fmi2GetReal"),
+                                           ctypes.addressof(link.source_refs),
+                                           link.target.component, _address(link.target.dll, "fmi2SetReal"),
+                                           ctypes.addressof(link.target_refs),
+                                           len(link.source_refs), link.offset, int(lagging(link)))
+                index += 1
+        self._run = _Run(ctypes.addressof(self._stages), len(stages), ctypes.addressof(self._links),
+                         int(jacobi), int(extrapolate), (ctypes.c_double * 2)(*weights), start_time, macro_step,
+                         history.ctypes.data, history.shape[1], self._scratch.ctypes.data)
+        self._run_address = ctypes.addressof(self._run)
+        library = _library()
+        self._steps, self._read = library.coupling_steps, library.coupling_read
+
+    def steps(self, first: int, last: int) -> None:
+        """Macro steps first .. last - 1; a refused call raises through its FMU's check()."""
+        if self._steps(self._run_address, first, last):
+            self._raise()
+
+    def read(self, k: int) -> None:
+        """The inputs' values at step k into row k, given to no one (the run's last row)."""
+        if self._read(self._run_address, k):
+            self._raise()
+
+    def _raise(self) -> None:
+        failure = self._run.failure
+        function = FUNCTIONS[failure.function]
+        if function == "fmi2DoStep":
+            fmu = self._stage_fmus[failure.stage]
+        else:
+            link = self._inputs[failure.link]
+            fmu = link.source if function == "fmi2GetReal" else link.target
+        fmu.check(function, failure.status, self._run.start_time + failure.step * self._run.macro_step)
+        raise AssertionError(f"the step loop reported status {failure.status} of {function}, which is no failure")

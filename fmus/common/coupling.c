@@ -1,0 +1,105 @@
+/* The master's step loop: coupling.h. Gauss-Seidel and Jacobi as in cosim.master's docstrings. */
+#include "coupling.h"
+
+static int fail(coupling_run *run, long k, int status, coupling_function function, size_t stage, size_t link)
+{
+    run->failure.step = k;
+    run->failure.status = status;
+    run->failure.function = (int)function;
+    run->failure.stage = (int)stage;
+    run->failure.link = (int)link;
+    return status;
+}
+
+/* Every input link of the stage: the source's outputs into row k. */
+static int read_inputs(coupling_run *run, size_t s, long k, double *row)
+{
+    const coupling_stage *stage = &run->stages[s];
+    for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
+        const coupling_link *link = &run->links[i];
+        int status = (int)link->get(link->source, link->source_refs, link->count, row + link->column);
+        if (status > fmi2Warning) {
+            return fail(run, k, status, COUPLING_GET_REAL, s, i);
+        }
+    }
+    return 0;
+}
+
+/* Every input link of the stage, from row k; a lagging link half a step ahead when asked, on the
+ * line through rows k - 1 and k (the input's mean over the step to come). */
+static int write_inputs(coupling_run *run, size_t s, long k, const double *row)
+{
+    const coupling_stage *stage = &run->stages[s];
+    for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
+        const coupling_link *link = &run->links[i];
+        const double *values = row + link->column;
+        if (run->extrapolate && link->lagging && k >= 1) {
+            const double *past = values - run->width;
+            double *ahead = run->scratch + link->column;
+            for (size_t j = 0; j < link->count; ++j) {
+                ahead[j] = run->weights[0] * past[j] + run->weights[1] * values[j];
+            }
+            values = ahead;
+        }
+        int status = (int)link->set(link->target, link->target_refs, link->count, values);
+        if (status > fmi2Warning) {
+            return fail(run, k, status, COUPLING_SET_REAL, s, i);
+        }
+    }
+    return 0;
+}
+
+static int do_step(coupling_run *run, size_t s, long k, double t)
+{
+    const coupling_stage *stage = &run->stages[s];
+    int status = (int)stage->do_step(stage->component, t, run->macro_step, fmi2True);
+    return status > fmi2Warning ? fail(run, k, status, COUPLING_DO_STEP, s, 0) : 0;
+}
+
+int coupling_steps(coupling_run *run, long first, long last)
+{
+    for (long k = first; k < last; ++k) {
+        double t = run->start_time + (double)k * run->macro_step;
+        double *row = run->history + (size_t)k * run->width;
+        int status = 0;
+        if (run->jacobi) {
+            /* every FMU from the others' outputs at t */
+            for (size_t s = 0; s < run->stage_count && !status; ++s) {
+                status = read_inputs(run, s, k, row);
+            }
+            for (size_t s = 0; s < run->stage_count && !status; ++s) {
+                status = write_inputs(run, s, k, row);
+                if (!status) {
+                    status = do_step(run, s, k, t);
+                }
+            }
+        } else {
+            /* each FMU from the outputs of those before it at t + h, of those after it at t */
+            for (size_t s = 0; s < run->stage_count && !status; ++s) {
+                status = read_inputs(run, s, k, row);
+                if (!status) {
+                    status = write_inputs(run, s, k, row);
+                }
+                if (!status) {
+                    status = do_step(run, s, k, t);
+                }
+            }
+        }
+        if (status) {
+            return status;
+        }
+    }
+    return 0;
+}
+
+int coupling_read(coupling_run *run, long k)
+{
+    double *row = run->history + (size_t)k * run->width;
+    for (size_t s = 0; s < run->stage_count; ++s) {
+        int status = read_inputs(run, s, k, row);
+        if (status) {
+            return status;
+        }
+    }
+    return 0;
+}

@@ -1,0 +1,70 @@
+/* The co-simulation master's step loop (cosim.master), in C: the coupled FMUs' exchanges and doSteps
+ * over a run of macro steps, called once per controller sample instead of making every FMI call from
+ * Python. It calls the FMUs through the function pointers the master resolved from their binaries and
+ * keeps no state between calls: the master owns every buffer.
+ *
+ * Every value given to a coupled FMU is first written to the run's history (one row per macro step),
+ * from which the master derives the coupling jumps and the interface's energy after the run.
+ */
+#ifndef COUPLING_H
+#define COUPLING_H
+
+#include <stddef.h>
+
+#include "fmi2FunctionTypes.h"
+
+#define COUPLING_API __attribute__((visibility("default")))
+
+/* One source FMU's outputs into one target FMU's inputs. */
+typedef struct {
+    fmi2Component source;
+    fmi2GetRealTYPE *get;
+    const fmi2ValueReference *source_refs;
+    fmi2Component target;
+    fmi2SetRealTYPE *set;
+    const fmi2ValueReference *target_refs;
+    size_t count;
+    size_t column; /* its first column in a history row */
+    int lagging;   /* its values are older than the target's step: extrapolated when the run asks */
+} coupling_link;
+
+/* A coupled FMU with its input links, links[first_link .. first_link + link_count - 1]. */
+typedef struct {
+    fmi2Component component;
+    fmi2DoStepTYPE *do_step;
+    size_t first_link, link_count;
+} coupling_stage;
+
+typedef enum { COUPLING_GET_REAL = 0, COUPLING_SET_REAL = 1, COUPLING_DO_STEP = 2 } coupling_function;
+
+/* The call that returned fmi2Discard or worse. */
+typedef struct {
+    long step; /* macro step index k */
+    int status;
+    int function; /* coupling_function */
+    int stage;    /* the stage being stepped */
+    int link;     /* for COUPLING_GET_REAL and COUPLING_SET_REAL, the link's index into links[] */
+} coupling_failure;
+
+typedef struct {
+    const coupling_stage *stages; /* in Gauss-Seidel order */
+    size_t stage_count;
+    const coupling_link *links;
+    int jacobi;      /* 0: Gauss-Seidel, each stage reads its inputs just before it steps */
+    int extrapolate; /* lagging links get weights[0] x(k-1) + weights[1] x(k) from step 1 on */
+    double weights[2];
+    double start_time, macro_step; /* step k runs from start_time + k macro_step */
+    double *history;               /* (steps + 1) rows of width values */
+    size_t width;
+    double *scratch; /* width values: the extrapolated row */
+    coupling_failure failure;
+} coupling_run;
+
+/* Macro steps first .. last - 1. Returns 0, or the failed call's status (details in run->failure). */
+COUPLING_API int coupling_steps(coupling_run *run, long first, long last);
+
+/* The sources' outputs at step k into row k of the history, given to no one (the run's last row).
+ * Returns 0 or the failed call's status. */
+COUPLING_API int coupling_read(coupling_run *run, long k);
+
+#endif
