@@ -4,28 +4,28 @@ the share of the FMUs' own doStep in it, all measured in one run.
 
     .venv/bin/python bench/master.py [--scenario scenarios/leveling.toml] [--repeats 3]
 
-Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters; the master
-extrapolates the coupling inputs when the scenario's [run] asks for it.
+Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters; the master runs
+with the scenario's [run] settings (algorithm, extrapolation) at 1 ms, as `excavator run` does.
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
-
 
 from cosim.machine import ACTUATORS
 from cosim.master import REFERENCE_SIGNALS, CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
+from cosim.run import simulate
 from cosim.scenario import load_scenario
 from cosim.system import load_system
 
-def master_run(system, plan, parameters, extrapolation: bool) -> float:
-    simulation = CoSimulation(system, plan, Settings(extrapolation=extrapolation), parameters)
-    try:
-        return simulation.run().wall_time
-    finally:
-        simulation.free()
+
+def master_run(scenario, plan, system) -> float:
+    """`excavator run`'s co-simulation with the scenario's [run] settings, at 1 ms macro steps."""
+    at_1_ms = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, macro_step=1e-3))
+    return simulate(at_1_ms, plan, system, scenario.parameters).wall_time
 
 
 def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
@@ -78,13 +78,14 @@ def main() -> None:
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
     duration = plan.time[-1] - plan.time[0]
     extrapolation = scenario.run.extrapolation  # the scenario's own choice; the plain loop has none
-    master = min(master_run(system, plan, scenario.parameters, extrapolation) for _ in range(args.repeats))
+    master = min(master_run(scenario, plan, system) for _ in range(args.repeats))
     plain, inside = min((plain_loop(system, plan, scenario.parameters) for _ in range(args.repeats)), key=lambda r: r[0])
     fmus = sum(inside.values())
     print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats}")
     print(f"  {'':<40}{'us/step':>10}{'ratio':>8}")
     print(f"  {'plain FMPy loop (lists, one value each)':<40}{plain / steps * 1e6:>10.1f}{1.0:>8.2f}")
-    name = "cosim.master" + (", linear extrapolation" if extrapolation else "")
+    name = "cosim.master" + (f", {scenario.run.algorithm}" if scenario.run.algorithm != "gauss-seidel" else "") \
+        + (", linear extrapolation" if extrapolation else "")
     print(f"  {name:<40}{master / steps * 1e6:>10.1f}{master / plain:>8.2f}")
     for name, seconds in inside.items():
         print(f"  {'  doStep of ' + name:<40}{seconds / steps * 1e6:>10.1f}{seconds / plain:>8.2f}")
