@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 
 from .project import shared_library
 
-FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")  # coupling_function
+FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")  # by coupling_function (coupling.h)
 
 
 class _Link(ctypes.Structure):

@@ -123,7 +123,7 @@ def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) ->
     def give(c, x: float) -> None:
         fmus[c.end_component].setReal([ref[c.end_component][c.end_variable]], [x])
 
-    def lagging(c) -> bool:  # older than the target's step: the mechanics' motion for Gauss-Seidel
+    def lagging(c) -> bool:  # older than the target's step: the motion; for Jacobi the forces too
         return c.start_component == "mechanics" or (algorithm == "jacobi" and c.start_component == "hydraulics")
 
     h, multiple = simulation.settings.macro_step, simulation.controller_multiple
