@@ -11,8 +11,10 @@ import collections
 import ctypes
 import difflib
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -58,7 +60,7 @@ class Settings:
 class Instance:
     """One FMU in the loop: raw ctypes calls on buffers made once, its log kept for error reports."""
 
-    def __init__(self, name: str, source: str, description, unpacked: str):
+    def __init__(self, name: str, description, unpacked: str):
         self.name = name
         self.description = description
         self.variables = {v.name: v for v in description.modelVariables}
@@ -160,9 +162,13 @@ class CoSimulation:
         if settings.algorithm not in ALGORITHMS:
             raise ValueError(f"algorithm {settings.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
         self.system, self.plan, self.settings = system, plan, settings
-        self.instances = {c.name: Instance(c.name, str(c.source), c.description, extract(str(c.source)))
-                          for c in system.components}
+        # the FMUs unpacked for this simulation alone, removed by free() (or when it is collected)
+        self._unpacked = tempfile.TemporaryDirectory(prefix="cosim_")
+        self.instances: dict[str, Instance] = {}
         try:
+            for c in system.components:
+                unpacked = extract(str(c.source), Path(self._unpacked.name) / c.name)
+                self.instances[c.name] = Instance(c.name, c.description, str(unpacked))
             self._parameters = self._resolve(parameters or {})
             self._initialize()
             self._links = self._make_links()
@@ -385,6 +391,7 @@ class CoSimulation:
     def free(self) -> None:
         for instance in self.instances.values():
             instance.free()
+        self._unpacked.cleanup()
 
 
 def console_progress(label: str) -> Callable[[float], None]:

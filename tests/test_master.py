@@ -6,6 +6,7 @@ import dataclasses
 import json
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -176,6 +177,23 @@ def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, 
     assert plain["mechanics.tip.x"] != master.columns["mechanics.tip.x"][0]  # it moved
     different = {name: (plain[name], column[-1]) for name, column in master.columns.items() if plain[name] != column[-1]}
     assert not different
+
+
+def test_freed_simulation_leaves_no_unpacked_fmus(system, short_leveling, tmp_path, monkeypatch):
+    """Each simulation unpacks the FMUs for itself and removes them when freed, after a run and
+    after a failed one alike: a sweep of thousands of runs leaves nothing behind."""
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    simulation = CoSimulation(system, short_leveling, Settings(), NO_SOIL)
+    unpacked = list(tmp_path.iterdir())
+    assert len(unpacked) == 1 and {p.name for p in unpacked[0].iterdir()} == {"controller", "hydraulics", "mechanics"}
+    simulation.free()
+    failing = CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "mechanics.solver.max_step": 1e-10})
+    try:
+        with pytest.raises(CoSimulationError):
+            failing.run()
+    finally:
+        failing.free()
+    assert not list(tmp_path.iterdir())
 
 
 def test_unknown_parameter_lists_near_matches(system, short_leveling):
