@@ -12,25 +12,27 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from cosim.dynamics import default as dynamics
 from cosim import kinematics as kin
 from cosim.machine import CYLINDERS
 
-FMUS = Path(__file__).resolve().parent.parent / "build" / "fmus"
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+
+from fmu_helpers import extracted, model_description  # noqa: E402  (each FMU unpacked once, removed at exit)
+
 STEP = 1e-3
 
 
 def instance(name: str) -> tuple[FMU2Slave, dict[str, int]]:
-    path = FMUS / f"{name}.fmu"
-    md = read_model_description(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(path)), modelIdentifier=name, instanceName="bench")
+    md = model_description(name)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=str(extracted(name)), modelIdentifier=name, instanceName="bench")
     fmu.instantiate()
     return fmu, {v.name: v.valueReference for v in md.modelVariables}
 
