@@ -23,6 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     run.add_argument("--out", type=Path, help="output directory (default results/<scenario name>/)")
     run.add_argument("--set", dest="assignments", action="append", default=[], metavar="NAME=VALUE",
                      help="override an FMU parameter, e.g. --set controller.boom.ap=8 (repeatable)")
+    run.add_argument("--reference", action="store_true",
+                     help="also run the monolithic reference (CVODE on the Model Exchange FMUs) and report the "
+                          "co-simulation's coupling error against it")
     export = commands.add_parser("export", help="the scenario's coupled system as an SSP 1.0 archive (.ssp)")
     export.add_argument("scenario", type=Path, help="scenario file (TOML)")
     export.add_argument("--out", type=Path, help="the archive (default results/<scenario name>.ssp)")
@@ -44,7 +47,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.command == "validate":
             return _validate()
         if args.command == "run":
-            return _run(args.scenario, args.out, args.assignments)
+            return _run(args.scenario, args.out, args.assignments, args.reference)
         if args.command == "export":
             return _export(args.scenario, args.out, args.assignments)
         if args.command == "sweep":
@@ -105,10 +108,10 @@ def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
     print(f"  wrote {target}/plan.csv, plan.json, figures/")
 
 
-def _run(scenario_file: Path, out: Path | None, assignments: list[str]) -> int:
+def _run(scenario_file: Path, out: Path | None, assignments: list[str], reference: bool) -> int:
     from .run import run_scenario
 
-    target, report = run_scenario(scenario_file, out, assignments, ROOT)
+    target, report = run_scenario(scenario_file, out, assignments, ROOT, reference=reference)
     error = report["tip_error_mm"]
     print(f"{report['name']}: {report['wall_time_s']:.2f} s wall time, {report['real_time_factor']:.1f} x real time")
     print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}   "
@@ -117,7 +120,15 @@ def _run(scenario_file: Path, out: Path | None, assignments: list[str]) -> int:
     print(f"  closest to its relief setting: {relief}, {margin:+.1f} bar" + ("  (EXCEEDED)" if margin < 0 else ""))
     print(f"  pump energy {report['pump_energy_kJ']:.1f} kJ, peak pump pressure {report['peak_pressure_bar']['pump']:.0f} bar, "
           f"payload {report['payload_max_kg']:.0f} kg, interface mismatch {report['interface_energy_mismatch_J']:.2f} J")
-    print(f"  wrote {target}/timeseries.csv, summary.json, figures/")
+    if reference:
+        error, pressure = report["cosim_error_mm"], report["cosim_port_pressure_difference_bar"]
+        print(f"  against the monolithic reference ({report['reference']['wall_time_s']:.1f} s): tip distance max "
+              f"{error['max']:.3f} mm, rms {error['rms']:.3f} mm; largest port pressure difference "
+              f"{pressure['max']:.2f} bar ({pressure['port']} at {pressure['time_s']:.2f} s)")
+        print("  per phase, max / rms [mm]:  " + "   ".join(
+            f"{name} {values['max']:.3f} / {values['rms']:.3f}" for name, values in error["per_phase"].items()))
+    print(f"  wrote {target}/timeseries.csv, summary.json, figures/"
+          + (", timeseries_reference.csv" if reference else ""))
     return 0
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import collections
 import ctypes
+import dataclasses
 import difflib
 import sys
 import tempfile
@@ -31,7 +32,7 @@ from fmpy import extract
 from numpy.typing import NDArray
 
 from .coupling import StepLoop
-from .fmi2 import InstantiationError, Slave
+from .fmi2 import InstantiationError, Model, Slave
 from .planning import Plan
 from .system import Component, System
 from .trajectory import PLAN_FILE, write_plan
@@ -60,6 +61,7 @@ class Settings:
     algorithm: str = "gauss-seidel"
     output_interval: float = 0.01  # s
     extrapolation: bool = False  # the lagging coupling inputs extrapolated half a step ahead (see _lagging)
+    tolerance: float = 1e-8  # the monolithic reference's relative tolerance (cosim.monolithic)
 
 
 class UnpackedFMUs(Protocol):
@@ -75,17 +77,23 @@ class UnpackedFMUs(Protocol):
 
 
 class Instance:
-    """One FMU in the loop: FMI calls on buffers made once, its log kept for error reports."""
+    """One FMU in the loop: FMI calls on buffers made once, its log kept for error reports. A
+    Co-Simulation instance, or with model_exchange a Model Exchange one (cosim.monolithic)."""
 
-    def __init__(self, component: Component, unpacked: Path):
+    def __init__(self, component: Component, unpacked: Path, model_exchange: bool = False):
         self.name = component.name
         self.description = component.description
         self.variables = component.variables
         self.unpacked = unpacked
         self.log: collections.deque[str] = collections.deque(maxlen=50)
+        interface = component.description.modelExchange if model_exchange else component.description.coSimulation
+        if interface is None:
+            raise CoSimulationError(self.name, "fmi2Instantiate", 0.0, 3,
+                                    [f"{component.source} has no {'Model Exchange' if model_exchange else 'Co-Simulation'}"
+                                     " interface"])
         try:
-            self.slave = Slave(unpacked, component.description.coSimulation.modelIdentifier,
-                               component.description.guid, self.name, self._logged)
+            self.slave = (Model if model_exchange else Slave)(unpacked, interface.modelIdentifier,
+                                                              component.description.guid, self.name, self._logged)
         except InstantiationError:
             raise CoSimulationError(self.name, "fmi2Instantiate", 0.0, 3, list(self.log)) from None
         self.component, self.dll = self.slave.component, self.slave.dll
@@ -152,6 +160,7 @@ class RunResult:
     wall_time: float
     settings: Settings
     parameters: dict[str, dict[str, float]]
+    integrator: dict[str, float] = dataclasses.field(default_factory=dict)  # the monolithic solver's counts
 
 
 def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str, dict[str, float]]:
@@ -194,12 +203,15 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
 class CoSimulation:
     """Set up once (the plan's first pose and the start the FMUs compute for it), then run()."""
 
+    model_exchange = False  # the coupled components through Model Exchange (cosim.monolithic)
+    algorithms = ALGORITHMS
+
     def __init__(self, system: System, plan: Plan, settings: Settings = Settings(),
                  parameters: dict[str, float] | None = None, unpacked: UnpackedFMUs | None = None):
         """unpacked: FMUs unpacked already, used as they are (default: each FMU extracted into a
         temporary directory of this simulation, removed by free())."""
-        if settings.algorithm not in ALGORITHMS:
-            raise ValueError(f"algorithm {settings.algorithm!r} is not one of {', '.join(ALGORITHMS)}")
+        if settings.algorithm not in self.algorithms:
+            raise ValueError(f"algorithm {settings.algorithm!r} is not one of {', '.join(self.algorithms)}")
         self.system, self.plan, self.settings = system, plan, settings
         self.parameters = resolve_parameters(system, parameters or {})  # per component, as set
         self.initial_pose: dict[str, dict[str, float]] = collections.defaultdict(dict)  # from the plan
@@ -213,7 +225,8 @@ class CoSimulation:
         self.instances: dict[str, Instance] = {}
         try:
             for c in system.components:
-                self.instances[c.name] = Instance(c, self._directory(c, unpacked))
+                self.instances[c.name] = Instance(c, self._directory(c, unpacked),
+                                                  self.model_exchange and c.name in system.coupled)
             self._initialize()
             self._links = self._make_links()
         except BaseException:

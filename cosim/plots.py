@@ -234,3 +234,23 @@ def _series(time, names, columns, scale: float, ylabel: str, path: Path, title: 
     axis.legend(fontsize="x-small", ncol=3)
     axis.set_title(title)
     return _save(figure, path)
+
+
+def reference_figure(time: np.ndarray, tip_distance_mm: np.ndarray, pressure_difference_bar: np.ndarray, plan: Plan,
+                     path: Path, title: str) -> Path:
+    """The co-simulation against its monolithic reference over time: the tip's distance and the
+    largest port-pressure difference of any port (log scales: they span decades)."""
+    figure, (tip, pressure) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
+    tip.semilogy(time, np.maximum(tip_distance_mm, 1e-6), color="tab:blue")
+    tip.set_ylabel("tip distance [mm]")
+    pressure.semilogy(time, np.maximum(pressure_difference_bar, 1e-6), color="tab:red")
+    pressure.set_ylabel("largest port pressure\ndifference [bar]")
+    pressure.set_xlabel("time [s]")
+    for axis in (tip, pressure):
+        axis.grid(True, which="both", alpha=0.3)
+        _keypoint_lines(axis, plan)
+    for start, name in zip(plan.keypoint_times, plan.phase_names):
+        tip.annotate(name, (start, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                     textcoords="offset points", fontsize="x-small", color="0.4")
+    tip.set_title(f"{title}: co-simulation against the monolithic reference")
+    return _save(figure, path)

@@ -2,6 +2,7 @@
 figures, all or nothing."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from pathlib import Path
 from typing import Any, Callable
@@ -12,7 +13,9 @@ from . import __version__
 from .kinematics import default as default_kinematics
 from .machine import ACTUATORS, load_machine
 from .master import CoSimulation, RunResult, Settings, UnpackedFMUs, console_progress
+from .monolithic import ALGORITHM, Monolithic
 from .planning import Plan, plan_scenario
+from .reference import coupling_error, pressure_difference, tip_distance
 from .results import output_directory, write_csv, write_json
 from .scenario import Scenario, load_scenario
 from .system import System, load_system
@@ -124,11 +127,13 @@ def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, p
         "interface_energy_mismatch_J": result.interface_energy_mismatch,
         "largest_coupling_jump": result.largest_jumps,
         "wall_time_s": result.wall_time,
+        **({"integrator": result.integrator} if result.integrator else {}),
         "real_time_factor": duration / result.wall_time if result.wall_time > 0 else None,
         "fmu_sha256": {c.name: hashlib.sha256(c.source.read_bytes()).hexdigest() for c in system.components},
         "settings": {"macro_step_s": result.settings.macro_step, "algorithm": result.settings.algorithm,
                      "output_interval_s": result.settings.output_interval,
-                     "extrapolation": result.settings.extrapolation, "plan_sample_time_s": scenario.plan.sample_time,
+                     "extrapolation": result.settings.extrapolation, "tolerance": result.settings.tolerance,
+                     "plan_sample_time_s": scenario.plan.sample_time,
                      "tele_length_m": scenario.plan.tele_length, "pitch": scenario.plan.pitch_mode},
         "parameters": parameters,
     }
@@ -139,8 +144,11 @@ def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[st
     """Co-simulate the plan with the scenario's [run] settings and the given FMU parameters
     (unpacked: FMUs unpacked already, see cosim.master.CoSimulation)."""
     run = scenario.run
-    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation)
-    simulation = CoSimulation(system, plan, settings, parameters, unpacked)
+    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance)
+    if run.algorithm == ALGORITHM:
+        simulation: CoSimulation = Monolithic(system, plan, settings, parameters, unpacked)
+    else:
+        simulation = CoSimulation(system, plan, settings, parameters, unpacked)
     try:
         return simulation.run(progress)
     finally:
@@ -148,22 +156,47 @@ def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[st
 
 
 def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], root: Path,
-                 progress: bool = True) -> tuple[Path, dict[str, Any]]:
-    from .plots import run_figures
+                 progress: bool = True, reference: bool = False) -> tuple[Path, dict[str, Any]]:
+    """The scenario's run into out (default results/<name>/); with reference, its monolithic
+    reference too (cosim.monolithic, written as timeseries_reference.csv) and the co-simulation's
+    coupling error against it in summary.json and figures/coupling_error.png."""
+    from .plots import reference_figure, run_figures
 
     scenario = load_scenario(scenario_file)
+    if reference and scenario.run.algorithm == ALGORITHM:
+        raise ValueError(f"{scenario_file}: run.algorithm = \"{ALGORITHM}\" is the reference itself: --reference "
+                         "compares a co-simulation against it")
     plan = plan_scenario(scenario)
     system = load_system()
     parameters = {**scenario.parameters, **parse_assignments(assignments)}
     target = out or root / "results" / scenario.name
     result = simulate(scenario, plan, system, parameters, console_progress(scenario.name) if progress else None)
     report = summary(scenario, plan, system, result, parameters)
-    columns = {"time": result.time, **result.columns}
-    for axis, index in (("x", 0), ("y", 1), ("z", 2)):
-        columns[f"plan.tip.{axis}"] = np.interp(result.time, plan.time, plan.tip[:, index])
+    monolithic = None
+    if reference:
+        as_reference = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, algorithm=ALGORITHM))
+        monolithic = simulate(as_reference, plan, system, parameters,
+                              console_progress(f"{scenario.name} reference") if progress else None)
+        report = {**report, **coupling_error(result, monolithic, plan, system),
+                  "reference": {"algorithm": ALGORITHM, "tolerance": monolithic.settings.tolerance,
+                                "wall_time_s": monolithic.wall_time, **monolithic.integrator}}
+    columns = _columns(result, plan)
     with output_directory(target) as staging:
         write_csv(staging / "timeseries.csv", columns)
         write_json(staging / "summary.json", report)
         run_figures(columns, plan, staging / "figures", scenario.name, default_kinematics(),
                     ground_profile(result.parameters[system.instance_of(MECHANICS)]))
+        if monolithic is not None:
+            write_csv(staging / "timeseries_reference.csv", _columns(monolithic, plan))
+            reference_figure(result.time, tip_distance(result, monolithic, system.instance_of(MECHANICS)),
+                             np.max(pressure_difference(result, monolithic, system.instance_of(HYDRAULICS)), axis=1),
+                             plan, staging / "figures" / "coupling_error.png", scenario.name)
     return target, report
+
+
+def _columns(result: RunResult, plan: Plan) -> dict[str, np.ndarray]:
+    """timeseries.csv's columns: time, every output, the planned tip."""
+    columns = {"time": result.time, **result.columns}
+    for axis, index in (("x", 0), ("y", 1), ("z", 2)):
+        columns[f"plan.tip.{axis}"] = np.interp(result.time, plan.time, plan.tip[:, index])
+    return columns

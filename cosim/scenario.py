@@ -58,9 +58,11 @@ START = Table({
 
 RUN = Table({
     "macro_step_s": Number("s", lo=0.0, lo_open=True, hi=0.1, required=False, default=1e-3),
-    "algorithm": Text(choices=("gauss-seidel", "jacobi"), required=False, default="gauss-seidel"),
+    "algorithm": Text(choices=("gauss-seidel", "jacobi", "monolithic"), required=False, default="gauss-seidel"),
     "output_interval_s": Number("s", lo=0.0, lo_open=True, hi=10.0, required=False, default=0.01),
     "extrapolation": Text(choices=("none", "linear"), required=False, default="none"),
+    # the monolithic reference's relative tolerance (cosim.monolithic)
+    "tolerance": Number("1", lo=1e-14, hi=1e-3, required=False, default=1e-8),
 }, required=False)
 
 SCHEMA = Table({
@@ -121,6 +123,7 @@ class RunSpec:
     algorithm: str
     output_interval: float  # s
     extrapolation: bool
+    tolerance: float = 1e-8  # relative, for algorithm = "monolithic"
 
 
 @dataclass(frozen=True)
@@ -161,7 +164,8 @@ def load_scenario(path: str | Path) -> Scenario:
     if run["output_interval_s"] < run["macro_step_s"]:
         raise InputError(path, "run.output_interval_s", f"{run['output_interval_s']} s is shorter than the macro "
                          f"step run.macro_step_s = {run['macro_step_s']} s")
-    run_spec = RunSpec(run["macro_step_s"], run["algorithm"], run["output_interval_s"], run["extrapolation"] == "linear")
+    run_spec = RunSpec(run["macro_step_s"], run["algorithm"], run["output_interval_s"], run["extrapolation"] == "linear",
+                       run["tolerance"])
     return Scenario(path, name, data["scenario"]["description"], spec, run_spec, data["parameters"] or {})
 
 

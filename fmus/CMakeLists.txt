@@ -42,6 +42,12 @@ add_library(excavator_coupling SHARED common/coupling.c)
 target_include_directories(excavator_coupling PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2)
 set_target_properties(excavator_coupling PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
+# The monolithic reference's right-hand side, for cosim.monolithic (ctypes).
+add_library(excavator_monolithic SHARED common/monolithic.c)
+target_include_directories(excavator_monolithic PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2)
+target_link_libraries(excavator_monolithic PRIVATE m)
+set_target_properties(excavator_monolithic PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
 # FMUs. add_fmu(NAME <modelIdentifier> SOURCES <model .c files> [LIBRARIES <static libraries>]
 #               [OUTPUT_DIRECTORY <dir, default build/fmus>])
 # builds build/fmus/<NAME>.fmu from a model written against fmus/common/fmu_model.h:

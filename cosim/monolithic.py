@@ -1,0 +1,382 @@
+"""The monolithic reference (`algorithm = "monolithic"` in a scenario's [run]): the coupled
+components' Model Exchange FMUs integrated as one ODE by CVODE (scikits.odes: BDF, Newton, a dense
+Jacobian), every connection among them exact at every evaluation; the sampled components exactly as
+in the co-simulation (cosim.master), their outputs held between samples. Same set-up, same start
+(the FMUs' own, propagated in Initialization Mode), same records: what is left between the two is
+the co-simulation's coupling error.
+
+FMI 2.0 Model Exchange as the standard asks: after initialization and at every event (each sample
+instant, where the held inputs change, and each time event an FMU announces) the FMUs go through
+Event Mode (fmi2EnterEventMode, the new inputs, fmi2NewDiscreteStates until nothing more is
+needed, fmi2EnterContinuousTimeMode) and CVODE restarts from the states they report; after every
+accepted CVODE step each FMU gets fmi2CompletedIntegratorStep, and an FMU that asks for an event
+there gets one at that instant. FMUs with event indicators (state events) are refused: none of the
+project's has any, and a reference that located them would need CVODE's root finding here.
+
+The right-hand side and the Jacobian's difference quotients run in C (fmus/common/monolithic.h):
+one ctypes call per evaluation. The solver's counts and the cost of an evaluation are returned in
+RunResult.integrator.
+"""
+from __future__ import annotations
+
+import ctypes
+import time
+from functools import lru_cache
+from typing import Callable
+
+import numpy as np
+from scikits.odes import ode
+from scikits.odes.sundials.cvode import StatusEnum
+
+from .master import CoSimulation, CoSimulationError, Instance, RunResult
+from .project import shared_library
+
+ALGORITHM = "monolithic"
+FUNCTIONS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetReal", "fmi2SetReal", "fmi2GetDerivatives",
+             "fmi2CompletedIntegratorStep")  # by monolithic_function (monolithic.h)
+ABSOLUTE_TOLERANCE_PER_NOMINAL = 1.0  # atol_i = rtol * nominal_i: the error control relative to each state's scale
+MAX_EVENT_ITERATIONS = 100
+
+
+class _Stage(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("set_time", ctypes.c_void_p), ("set_states", ctypes.c_void_p),
+                ("get_derivatives", ctypes.c_void_p), ("completed_step", ctypes.c_void_p),
+                ("first_state", ctypes.c_size_t), ("state_count", ctypes.c_size_t),
+                ("first_link", ctypes.c_size_t), ("link_count", ctypes.c_size_t)]
+
+
+class _Link(ctypes.Structure):
+    _fields_ = [("source", ctypes.c_void_p), ("get", ctypes.c_void_p), ("source_refs", ctypes.c_void_p),
+                ("target", ctypes.c_void_p), ("set", ctypes.c_void_p), ("target_refs", ctypes.c_void_p),
+                ("count", ctypes.c_size_t), ("offset", ctypes.c_size_t)]
+
+
+class _Failure(ctypes.Structure):
+    _fields_ = [("time", ctypes.c_double), ("status", ctypes.c_int), ("function", ctypes.c_int),
+                ("stage", ctypes.c_int), ("link", ctypes.c_int)]
+
+
+class _System(ctypes.Structure):
+    _fields_ = [("stages", ctypes.c_void_p), ("stage_count", ctypes.c_size_t), ("links", ctypes.c_void_p),
+                ("values", ctypes.c_void_p), ("state_count", ctypes.c_size_t),
+                ("segment_start", ctypes.c_double), ("segment_length", ctypes.c_double),
+                ("evaluations", ctypes.c_long), ("failure", _Failure)]
+
+
+@lru_cache(maxsize=1)
+def _library() -> ctypes.CDLL:
+    library = ctypes.CDLL(str(shared_library("monolithic")))
+    pointer = ctypes.c_void_p
+    library.monolithic_set_point.argtypes = [pointer, ctypes.c_double, pointer]
+    library.monolithic_rates.argtypes = [pointer, ctypes.c_double, pointer, pointer]
+    library.monolithic_jacobian.argtypes = [pointer, ctypes.c_double, pointer, pointer, pointer, pointer, pointer]
+    library.monolithic_completed_step.argtypes = [pointer, ctypes.c_double, pointer, pointer, pointer]
+    for function in (library.monolithic_set_point, library.monolithic_rates, library.monolithic_jacobian,
+                     library.monolithic_completed_step):
+        function.restype = ctypes.c_int
+    return library
+
+
+def _address(dll: ctypes.CDLL, function: str) -> int:
+    return ctypes.cast(getattr(dll, function), ctypes.c_void_p).value
+
+
+def _data(array: np.ndarray) -> int:
+    return array.__array_interface__["data"][0]
+
+
+class Monolithic(CoSimulation):
+    """The reference: set up as the co-simulation (cosim.master.CoSimulation), then run()."""
+
+    model_exchange = True
+    algorithms = (ALGORITHM,)
+
+    def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        settings, plan = self.settings, self.plan
+        h = settings.macro_step
+        t0, t_end = float(plan.time[0]), float(plan.time[-1])
+        steps = int(round((t_end - t0) / h))
+        every = max(1, int(round(settings.output_interval / h)))
+        multiple = self.sample_multiple
+        coupled = [self.instances[name] for name in self.system.coupled]
+        for instance in coupled:
+            if instance.description.numberOfEventIndicators:
+                raise CoSimulationError(instance.name, "fmi2GetEventIndicators", t0, 3, [
+                    f"{instance.description.numberOfEventIndicators} event indicators: the monolithic reference "
+                    "does not locate state events"])
+        self._check_no_feedthrough()
+        sampled = [self.instances[name] for name in self.system.sampled]
+        sampled_inputs = [link for name in self.system.sampled for link in self._links[name]]
+        held_inputs = [link for name in self.system.coupled for link in self._links[name]
+                       if link.source.name not in self.system.coupled]
+        recorded = {c.name: c.real_outputs() for c in self.system.components}
+        record_refs = {name: self.instances[name].references(names) for name, names in recorded.items()}
+        record_values = {name: (ctypes.c_double * len(names))() for name, names in recorded.items()}
+        rows = steps // every + 1
+        table = np.empty((rows, sum(len(v) for v in recorded.values())))
+        times = np.empty(rows)
+
+        system = _CoupledODE(coupled, self._links)
+        y = system.enter_continuous_time(t0)  # after initialization: Event Mode first
+        next_event = system.next_event_time
+        rtol = settings.tolerance
+        atol = rtol * ABSOLUTE_TOLERANCE_PER_NOMINAL * system.nominals
+        solver = ode("cvode", system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
+                     nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
+                     one_step_compute=True)
+        solver.set_options(tstop=1.0)
+        started = time.perf_counter()
+        row, k = 0, 0
+        solver_steps = restarts = 0
+        t = t0
+        while True:
+            # the instants of the co-simulation's grid: records and samples
+            if k % every == 0 and abs(t - (t0 + k * h)) <= 1e-9 * max(1.0, abs(t)):
+                system.set_point(t, y)
+                self._record(table, row, record_refs, record_values, t)
+                times[row] = t
+                row += 1
+                if progress is not None:
+                    progress((t - t0) / max(t_end - t0, 1e-12))
+            if k == steps:
+                break
+            on_grid = abs(t - (t0 + k * h)) <= 1e-9 * max(1.0, abs(t))
+            event = (on_grid and k % multiple == 0) or t >= next_event
+            if event:
+                system.set_point(t, y)
+                if on_grid and k % multiple == 0:
+                    for link in sampled_inputs:
+                        link.pull(t)
+                    for instance in sampled:
+                        instance.step(t, multiple * h)
+                y = system.event(t, y, held_inputs)
+                next_event = system.next_event_time
+                restarts += 1
+            # one segment: to the next sample, record or time event, whichever comes first
+            following = min(steps, (k // multiple + 1) * multiple, (k // every + 1) * every)
+            t_next = min(t0 + following * h, next_event)
+            system.segment(t, t_next - t)
+            solver.init_step(0.0, y)
+            tau, landed_on_event = 0.0, False
+            while tau < 1.0:
+                result = solver.step(1.0)
+                if result.flag == StatusEnum.TSTOP_RETURN:
+                    values = result.tstop
+                elif result.flag == StatusEnum.SUCCESS:
+                    values = result.values
+                else:
+                    system.raise_failure(f"CVODE: {result.message}", t + tau * (t_next - t))
+                tau = float(np.ravel(values.t)[-1])
+                y = np.array(values.y, dtype=float).reshape(-1, system.state_count)[-1]
+                solver_steps += 1
+                if system.completed_step(tau, y) and tau < 1.0:
+                    landed_on_event = True  # an FMU asks for an event here: end the segment
+                    break
+            t_reached = t + tau * (t_next - t)
+            if landed_on_event:
+                next_event = t_reached
+                t = t_reached
+                continue
+            t = t_next
+            if t >= t0 + following * h - 1e-9 * max(1.0, abs(t)):
+                k, t = following, t0 + following * h
+        wall = time.perf_counter() - started
+        columns = {}
+        offset = 0
+        for name, names in recorded.items():
+            for i, variable in enumerate(names):
+                columns[f"{name}.{variable}"] = table[:row, offset + i]
+            offset += len(names)
+        integrator = {"rhs_evaluations": system.evaluations(), "jacobian_evaluations": system.jacobians,
+                      "steps": solver_steps, "restarts": restarts, "states": system.state_count,
+                      "rhs_us_per_evaluation": 1e6 * system.rhs_seconds / max(system.rhs_calls, 1),
+                      "rtol": rtol}
+        # the interface's power is given and received at the same values in every evaluation
+        return RunResult(times[:row], columns, 0.0, {}, wall, settings, self.parameters, integrator)
+
+    def _check_no_feedthrough(self) -> None:
+        """Every output a coupled FMU gives another coupled FMU depends on its states alone: the
+        right-hand side sets every input in one pass."""
+        coupled = set(self.system.coupled)
+        for name in self.system.coupled:
+            for link in self._links[name]:
+                if link.source.name not in coupled:
+                    continue
+                outputs = {u.variable.valueReference: u for u in link.source.description.outputs}
+                for ref in link.source_refs:
+                    unknown = outputs[ref]
+                    inputs = [d.name for d in (unknown.dependencies or [])
+                              if d.causality == "input"] if unknown.dependencies is not None else ["(all)"]
+                    if inputs:
+                        raise CoSimulationError(link.source.name, "fmi2GetReal", 0.0, 3, [
+                            f"{unknown.variable.name} depends on the inputs {', '.join(inputs)}: the monolithic "
+                            "reference needs coupled outputs that depend on states alone"])
+
+
+class _CoupledODE:
+    """The coupled Model Exchange instances as one ODE in C (monolithic.h), with its FMI event
+    handling."""
+
+    def __init__(self, coupled: list[Instance], links: dict[str, list]):
+        self.instances = coupled
+        names = {instance.name for instance in coupled}
+        counts = [len(instance.description.derivatives) for instance in coupled]
+        self.state_count = sum(counts)
+        self._first = np.cumsum([0, *counts])
+        inner = [(i, link) for i, instance in enumerate(coupled) for link in links[instance.name]
+                 if link.source.name in names]
+        self._inner = [link for _, link in inner]
+        self._stages = (_Stage * len(coupled))()
+        self._links = (_Link * max(len(inner), 1))()
+        self._values = np.zeros(max(sum(len(link.values) for link in self._inner), 1))
+        offset = index = 0
+        for s, instance in enumerate(coupled):
+            mine = [link for i, link in inner if i == s]
+            dll = instance.dll
+            self._stages[s] = _Stage(instance.component, _address(dll, "fmi2SetTime"),
+                                     _address(dll, "fmi2SetContinuousStates"), _address(dll, "fmi2GetDerivatives"),
+                                     _address(dll, "fmi2CompletedIntegratorStep"), int(self._first[s]), counts[s],
+                                     index, len(mine))
+            for link in mine:
+                self._links[index] = _Link(link.source.component, _address(link.source.dll, "fmi2GetReal"),
+                                           ctypes.addressof(link.source_refs), link.target.component,
+                                           _address(link.target.dll, "fmi2SetReal"),
+                                           ctypes.addressof(link.target_refs), len(link.source_refs), offset)
+                offset += len(link.source_refs)
+                index += 1
+        self._system = _System(ctypes.addressof(self._stages), len(coupled), ctypes.addressof(self._links),
+                               _data(self._values), self.state_count, 0.0, 1.0, 0)
+        self._address = ctypes.addressof(self._system)
+        library = _library()
+        self._set_point, self._rates = library.monolithic_set_point, library.monolithic_rates
+        self._jacobian, self._completed = library.monolithic_jacobian, library.monolithic_completed_step
+        self.nominals = np.concatenate([self._read(instance, "get_nominals", count)
+                                        for instance, count in zip(coupled, counts)])
+        self._jacobian_buffer = np.zeros((self.state_count, self.state_count))
+        self._work = np.zeros(2 * self.state_count)
+        # the solver's vectors pass through buffers of fixed addresses (an address per call costs more)
+        self._y, self._ydot = np.zeros(self.state_count), np.zeros(self.state_count)
+        self._y_address, self._ydot_address = _data(self._y), _data(self._ydot)
+        self._nominals_address, self._work_address = _data(self.nominals), _data(self._work)
+        self._jacobian_address = _data(self._jacobian_buffer)
+        self._flags = (ctypes.c_int * 2)()
+        self.next_event_time = float("inf")
+        self.jacobians = 0
+        self.rhs_calls, self.rhs_seconds = 0, 0.0
+
+    # -- the ODE, in tau (monolithic.h) ------------------------------------------------------------
+    def segment(self, start: float, length: float) -> None:
+        self._system.segment_start, self._system.segment_length = start, length
+
+    def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
+        started = time.perf_counter()
+        self._y[:] = y
+        status = self._rates(self._address, tau, self._y_address, self._ydot_address)
+        ydot[:] = self._ydot
+        self.rhs_calls += 1
+        self.rhs_seconds += time.perf_counter() - started
+        return self._solver_status(status)
+
+    def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+        self._y[:] = y
+        self._ydot[:] = fy
+        status = self._jacobian(self._address, tau, self._y_address, self._ydot_address, self._nominals_address,
+                                self._jacobian_address, self._work_address)
+        self.jacobians += 1
+        jacobian[:, :] = self._jacobian_buffer
+        return self._solver_status(status)
+
+    def _solver_status(self, status: int) -> int:
+        """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not."""
+        if status == 0:
+            return 0
+        return 1 if status == 2 else -1  # fmi2Discard: a state the FMU refuses
+
+    def evaluations(self) -> int:
+        return int(self._system.evaluations)
+
+    # -- FMI around the integration ---------------------------------------------------------------
+    def set_point(self, t: float, y: np.ndarray) -> None:
+        """Every FMU at t with the states y and the inputs consistent with them."""
+        self.segment(t, 0.0)
+        self._y[:] = y
+        if self._set_point(self._address, 0.0, self._y_address):
+            self.raise_failure(None, t)
+
+    def completed_step(self, tau: float, y: np.ndarray) -> bool:
+        """fmi2CompletedIntegratorStep for every FMU at (tau, y); whether any asks for an event.
+        An FMU that asks to terminate stops the run."""
+        self._y[:] = y
+        flags = self._flags
+        if self._completed(self._address, tau, self._y_address, ctypes.byref(flags, 0),
+                           ctypes.byref(flags, ctypes.sizeof(ctypes.c_int))):
+            self.raise_failure(None, self._system.segment_start + tau * self._system.segment_length)
+        if flags[1]:
+            self.raise_failure("fmi2CompletedIntegratorStep asked to terminate the simulation",
+                               self._system.segment_start + tau * self._system.segment_length)
+        return bool(flags[0])
+
+    def enter_continuous_time(self, t: float) -> np.ndarray:
+        """After fmi2ExitInitializationMode (the FMUs are in Event Mode): the event iteration, then
+        Continuous-Time Mode; the states they start from."""
+        self._iterate(t)
+        return self._states(t)
+
+    def event(self, t: float, y: np.ndarray, held_inputs: list) -> np.ndarray:
+        """An event at t: every FMU into Event Mode, the held inputs (the sampled components' new
+        outputs) given, the event iteration, back to Continuous-Time Mode; the states after it."""
+        for instance in self.instances:
+            instance.check("fmi2EnterEventMode", instance.slave.enter_event_mode(), t)
+        for link in held_inputs:
+            link.pull(t)
+        changed = self._iterate(t)
+        return self._states(t) if changed else y
+
+    def _iterate(self, t: float) -> bool:
+        """fmi2NewDiscreteStates until no FMU needs more, then fmi2EnterContinuousTimeMode; whether
+        any FMU changed its continuous states. Fixes the next time event."""
+        changed = False
+        self.next_event_time = float("inf")
+        for instance in self.instances:
+            info = instance.slave.event_info
+            for _ in range(MAX_EVENT_ITERATIONS):
+                instance.check("fmi2NewDiscreteStates", instance.slave.new_discrete_states(), t)
+                if info.terminateSimulation:
+                    self.raise_failure(f"{instance.name} asked to terminate the simulation at its event", t)
+                if not info.newDiscreteStatesNeeded:
+                    break
+            else:
+                raise CoSimulationError(instance.name, "fmi2NewDiscreteStates", t, 3, [
+                    f"the event iteration did not settle in {MAX_EVENT_ITERATIONS} calls"])
+            changed |= bool(info.valuesOfContinuousStatesChanged)
+            if info.nextEventTimeDefined:
+                self.next_event_time = min(self.next_event_time, float(info.nextEventTime))
+            instance.check("fmi2EnterContinuousTimeMode", instance.slave.enter_continuous_time_mode(), t)
+        return changed
+
+    def _states(self, t: float) -> np.ndarray:
+        return np.concatenate([self._read(instance, "get_states", len(instance.description.derivatives), t)
+                               for instance in self.instances])
+
+    @staticmethod
+    def _read(instance: Instance, call: str, count: int, t: float = 0.0) -> np.ndarray:
+        values = (ctypes.c_double * count)()
+        status = getattr(instance.slave, call)(values)
+        instance.check({"get_states": "fmi2GetContinuousStates",
+                        "get_nominals": "fmi2GetNominalsOfContinuousStates"}[call], status, t)
+        return np.frombuffer(values, dtype=np.float64, count=count).copy()
+
+    def raise_failure(self, message: str | None, t: float) -> None:
+        """The failed C call (or the solver's message) as the FMU's CoSimulationError."""
+        failure = self._system.failure
+        if message is not None:
+            instance = self.instances[0]
+            raise CoSimulationError(", ".join(i.name for i in self.instances), "the monolithic reference", t, 3,
+                                    [message] + list(instance.log)[-5:])
+        function = FUNCTIONS[failure.function]
+        if function in ("fmi2GetReal", "fmi2SetReal"):
+            link = self._inner[failure.link]
+            instance = link.source if function == "fmi2GetReal" else link.target
+        else:
+            instance = self.instances[failure.stage]
+        raise CoSimulationError(instance.name, function, failure.time, failure.status, list(instance.log))

@@ -1,0 +1,120 @@
+/* The monolithic reference's right-hand side: monolithic.h. */
+#include "monolithic.h"
+
+#include <float.h>
+#include <math.h>
+
+static int fail(monolithic_system *system, double t, int status, monolithic_function function, size_t stage,
+                size_t link)
+{
+    system->failure.time = t;
+    system->failure.status = status;
+    system->failure.function = (int)function;
+    system->failure.stage = (int)stage;
+    system->failure.link = (int)link;
+    return status;
+}
+
+int monolithic_set_point(monolithic_system *system, double tau, const double *y)
+{
+    const double t = system->segment_start + tau * system->segment_length;
+    for (size_t s = 0; s < system->stage_count; ++s) {
+        const monolithic_stage *stage = &system->stages[s];
+        int status = (int)stage->set_time(stage->component, t);
+        if (status > fmi2Warning) {
+            return fail(system, t, status, MONOLITHIC_SET_TIME, s, 0);
+        }
+        status = (int)stage->set_states(stage->component, y + stage->first_state, stage->state_count);
+        if (status > fmi2Warning) {
+            return fail(system, t, status, MONOLITHIC_SET_STATES, s, 0);
+        }
+    }
+    /* the links' sources give outputs of their states alone: any order is consistent */
+    for (size_t s = 0; s < system->stage_count; ++s) {
+        const monolithic_stage *stage = &system->stages[s];
+        for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
+            const monolithic_link *link = &system->links[i];
+            double *values = system->values + link->offset;
+            int status = (int)link->get(link->source, link->source_refs, link->count, values);
+            if (status > fmi2Warning) {
+                return fail(system, t, status, MONOLITHIC_GET_REAL, s, i);
+            }
+            status = (int)link->set(link->target, link->target_refs, link->count, values);
+            if (status > fmi2Warning) {
+                return fail(system, t, status, MONOLITHIC_SET_REAL, s, i);
+            }
+        }
+    }
+    return 0;
+}
+
+int monolithic_rates(monolithic_system *system, double tau, const double *y, double *rates)
+{
+    int status = monolithic_set_point(system, tau, y);
+    ++system->evaluations;
+    if (status) {
+        return status;
+    }
+    for (size_t s = 0; s < system->stage_count; ++s) {
+        const monolithic_stage *stage = &system->stages[s];
+        double *slice = rates + stage->first_state;
+        status = (int)stage->get_derivatives(stage->component, slice, stage->state_count);
+        if (status > fmi2Warning) {
+            return fail(system, system->segment_start + tau * system->segment_length, status,
+                        MONOLITHIC_GET_DERIVATIVES, s, 0);
+        }
+        for (size_t i = 0; i < stage->state_count; ++i) {
+            slice[i] *= system->segment_length;
+        }
+    }
+    return 0;
+}
+
+int monolithic_jacobian(monolithic_system *system, double tau, const double *y, const double *rates,
+                        const double *scale, double *jacobian, double *work)
+{
+    const size_t n = system->state_count;
+    const double root_eps = sqrt(DBL_EPSILON);
+    double *perturbed = work, *column = work + n;
+    for (size_t j = 0; j < n; ++j) {
+        perturbed[j] = y[j];
+    }
+    for (size_t j = 0; j < n; ++j) {
+        const double delta = root_eps * fmax(fabs(y[j]), scale[j]);
+        perturbed[j] = y[j] + delta;
+        int status = monolithic_rates(system, tau, perturbed, column);
+        perturbed[j] = y[j];
+        if (status) {
+            return status;
+        }
+        /* the step actually taken, so that round-off in y + delta does not bias the quotient */
+        const double taken = (y[j] + delta) - y[j];
+        for (size_t i = 0; i < n; ++i) {
+            jacobian[i * n + j] = (column[i] - rates[i]) / taken;
+        }
+    }
+    return 0;
+}
+
+int monolithic_completed_step(monolithic_system *system, double tau, const double *y, int *enter_event,
+                              int *terminate)
+{
+    int status = monolithic_set_point(system, tau, y);
+    *enter_event = 0;
+    *terminate = 0;
+    if (status) {
+        return status;
+    }
+    for (size_t s = 0; s < system->stage_count; ++s) {
+        const monolithic_stage *stage = &system->stages[s];
+        fmi2Boolean event = fmi2False, stop = fmi2False;
+        status = (int)stage->completed_step(stage->component, fmi2True, &event, &stop);
+        if (status > fmi2Warning) {
+            return fail(system, system->segment_start + tau * system->segment_length, status,
+                        MONOLITHIC_COMPLETED_STEP, s, 0);
+        }
+        *enter_event |= event == fmi2True;
+        *terminate |= stop == fmi2True;
+    }
+    return 0;
+}

@@ -1,0 +1,94 @@
+/* The monolithic reference's right-hand side (cosim.monolithic): the coupled components' Model
+ * Exchange FMUs as one ODE, every output connection among them exact at every evaluation, for
+ * CVODE (scikits.odes) to integrate. One call per evaluation from Python instead of a dozen FMI
+ * calls through ctypes. Keeps no state between calls: the caller owns every buffer.
+ *
+ * Time: each integration segment [segment_start, segment_start + segment_length] (between two
+ * controller samples, records or time events) runs in its own time tau in [0, 1], t = segment_start
+ * + tau * segment_length, so that the solver's tstop is exactly 1 (scikits.odes 2.7 keeps tstop in
+ * single precision) and the rates are d y / d tau = segment_length * d y / d t.
+ *
+ * The outputs an FMU gives the others must depend on its states alone (no direct feedthrough):
+ * cosim.monolithic checks that from the model descriptions, so that one pass over the links makes
+ * every input consistent with the states.
+ */
+#ifndef MONOLITHIC_H
+#define MONOLITHIC_H
+
+#include <stddef.h>
+
+#include "fmi2FunctionTypes.h"
+
+#define MONOLITHIC_API __attribute__((visibility("default")))
+
+/* A Model Exchange FMU with its slice of the state vector and its input links. */
+typedef struct {
+    fmi2Component component;
+    fmi2SetTimeTYPE *set_time;
+    fmi2SetContinuousStatesTYPE *set_states;
+    fmi2GetDerivativesTYPE *get_derivatives;
+    fmi2CompletedIntegratorStepTYPE *completed_step;
+    size_t first_state, state_count;
+    size_t first_link, link_count; /* links[first_link .. first_link + link_count - 1] */
+} monolithic_stage;
+
+/* One FMU's outputs into another's inputs, through values[offset .. offset + count - 1]. */
+typedef struct {
+    fmi2Component source;
+    fmi2GetRealTYPE *get;
+    const fmi2ValueReference *source_refs;
+    fmi2Component target;
+    fmi2SetRealTYPE *set;
+    const fmi2ValueReference *target_refs;
+    size_t count, offset;
+} monolithic_link;
+
+typedef enum {
+    MONOLITHIC_SET_TIME = 0,
+    MONOLITHIC_SET_STATES = 1,
+    MONOLITHIC_GET_REAL = 2,
+    MONOLITHIC_SET_REAL = 3,
+    MONOLITHIC_GET_DERIVATIVES = 4,
+    MONOLITHIC_COMPLETED_STEP = 5
+} monolithic_function;
+
+/* The first call that returned worse than fmi2Warning. */
+typedef struct {
+    double time;
+    int status;
+    int function; /* monolithic_function */
+    int stage;
+    int link; /* for MONOLITHIC_GET_REAL and MONOLITHIC_SET_REAL */
+} monolithic_failure;
+
+typedef struct {
+    const monolithic_stage *stages;
+    size_t stage_count;
+    const monolithic_link *links;
+    double *values;    /* every link's values */
+    size_t state_count; /* the whole state vector */
+    double segment_start, segment_length; /* s */
+    long evaluations;  /* right-hand sides evaluated, the Jacobian's included */
+    monolithic_failure failure;
+} monolithic_system;
+
+/* Every FMU at time tau with its states from y and its inputs from the others' outputs there.
+ * Returns 0 or the failed call's status (details in system->failure). */
+MONOLITHIC_API int monolithic_set_point(monolithic_system *system, double tau, const double *y);
+
+/* d y / d tau at (tau, y). Returns 0, or the failed call's status: fmi2Discard (a state the FMU
+ * refuses, e.g. not finite) is for the solver to retry with a smaller step. */
+MONOLITHIC_API int monolithic_rates(monolithic_system *system, double tau, const double *y, double *rates);
+
+/* The dense Jacobian d rates / d y at (tau, y), row-major, by forward differences of the whole
+ * system: column j from y + delta_j e_j, delta_j = sqrt(eps) * max(|y_j|, scale_j). rates: the
+ * rates at (tau, y); work: 2 state_count values. Returns 0 or the failed call's status. */
+MONOLITHIC_API int monolithic_jacobian(monolithic_system *system, double tau, const double *y, const double *rates,
+                                       const double *scale, double *jacobian, double *work);
+
+/* After an accepted solver step to (tau, y): every FMU set there and told
+ * (fmi2CompletedIntegratorStep); *enter_event / *terminate: whether any of them asks for it. */
+MONOLITHIC_API int monolithic_completed_step(monolithic_system *system, double tau, const double *y, int *enter_event,
+                                             int *terminate);
+
+#endif
