@@ -90,6 +90,7 @@ class Monolithic(CoSimulation):
 
     model_exchange = True
     algorithms = (ALGORITHM,)
+    complete_every_step = False  # call fmi2CompletedIntegratorStep also where no FMU needs it
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
         settings, plan = self.settings, self.plan
@@ -121,13 +122,17 @@ class Monolithic(CoSimulation):
         next_event = system.next_event_time
         rtol = settings.tolerance
         atol = rtol * ABSOLUTE_TOLERANCE_PER_NOMINAL * system.nominals
+        # fmi2CompletedIntegratorStep after every step for FMUs that need it: then CVODE returns
+        # after each step; else it runs to the segment's end in one call
+        one_step = self.complete_every_step or any(i.description.modelExchange.needsCompletedIntegratorStep
+                                                   for i in coupled)
         solver = ode("cvode", system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
                      nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
-                     one_step_compute=True)
+                     one_step_compute=one_step)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
         row, k = 0, 0
-        solver_steps = restarts = 0
+        restarts = solver_steps = 0
         t = t0
         while True:
             # the instants of the co-simulation's grid: records and samples
@@ -156,10 +161,11 @@ class Monolithic(CoSimulation):
             following = min(steps, (k // multiple + 1) * multiple, (k // every + 1) * every)
             t_next = min(t0 + following * h, next_event)
             system.segment(t, t_next - t)
+            system.restart()
             solver.init_step(0.0, y)
             tau, landed_on_event = 0.0, False
             while tau < 1.0:
-                result = solver.step(1.0)
+                result = solver.step(1.0)  # to tstop = 1, or one step towards it
                 if result.flag == StatusEnum.TSTOP_RETURN:
                     values = result.tstop
                 elif result.flag == StatusEnum.SUCCESS:
@@ -168,10 +174,10 @@ class Monolithic(CoSimulation):
                     system.raise_failure(f"CVODE: {result.message}", t + tau * (t_next - t))
                 tau = float(np.ravel(values.t)[-1])
                 y = np.array(values.y, dtype=float).reshape(-1, system.state_count)[-1]
-                solver_steps += 1
-                if system.completed_step(tau, y) and tau < 1.0:
+                if one_step and system.completed_step(tau, y) and tau < 1.0:
                     landed_on_event = True  # an FMU asks for an event here: end the segment
                     break
+            solver_steps += int(solver.get_info()["NumSteps"])  # counted from each restart
             t_reached = t + tau * (t_next - t)
             if landed_on_event:
                 next_event = t_reached
@@ -188,7 +194,8 @@ class Monolithic(CoSimulation):
                 columns[f"{name}.{variable}"] = table[:row, offset + i]
             offset += len(names)
         integrator = {"rhs_evaluations": system.evaluations(), "jacobian_evaluations": system.jacobians,
-                      "steps": solver_steps, "restarts": restarts, "states": system.state_count,
+                      "steps": solver_steps,
+                      "restarts": restarts, "states": system.state_count,
                       "rhs_us_per_evaluation": 1e6 * system.rhs_seconds / max(system.rhs_calls, 1),
                       "rtol": rtol}
         # the interface's power is given and received at the same values in every evaluation
@@ -262,6 +269,7 @@ class _CoupledODE:
         self._flags = (ctypes.c_int * 2)()
         self.next_event_time = float("inf")
         self.jacobians = 0
+        self._restarted = False
         self.rhs_calls, self.rhs_seconds = 0, 0.0
 
     # -- the ODE, in tau (monolithic.h) ------------------------------------------------------------
@@ -277,7 +285,20 @@ class _CoupledODE:
         self.rhs_seconds += time.perf_counter() - started
         return self._solver_status(status)
 
+    def restart(self) -> None:
+        """The solver restarts (a new segment): see jacobian()."""
+        self._restarted = True
+
     def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+        # scikits.odes' init_step evaluates the Jacobian once at the segment's start, which CVODE
+        # then does not use (its first step asks for its own): that request gets the last one
+        # computed instead of a state_count evaluations (results bitwise equal, even with zeros
+        # served there: measured on the leveling and the dig cycle)
+        if self._restarted and self.jacobians:
+            self._restarted = False
+            jacobian[:, :] = self._jacobian_buffer
+            return 0
+        self._restarted = False
         self._y[:] = y
         self._ydot[:] = fy
         status = self._jacobian(self._address, tau, self._y_address, self._ydot_address, self._nominals_address,
