@@ -115,7 +115,7 @@ def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, tit
     return snapshots + [
         _run_tip_path(columns, plan, directory / "tip_path_xz.png", title),
         _run_cylinders(columns, plan, directory / "cylinder_lengths.png", title),
-        _run_joints(columns, directory / "joint_angles.png", title),
+        _run_joints(columns, plan, directory / "joint_angles.png", title),
         _series(time, [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
                 + [("hydraulics.pump.pressure", "pump")], columns, 1e-5, "pressure [bar]",
                 directory / "pressures.png", f"{title}: chamber and pump pressures"),
@@ -160,6 +160,9 @@ def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
     planned = np.hypot(columns["plan.tip.x"], columns["plan.tip.y"])
     xz.plot(planned * 1000.0, columns["plan.tip.z"] * 1000.0, "--", color="tab:red", label="plan")
     xz.plot(radius * 1000.0, columns["mechanics.tip.z"] * 1000.0, color="tab:blue", label="co-simulation")
+    targets = np.array([np.interp(plan.keypoint_times, plan.time, plan.tip[:, i]) for i in range(3)])
+    xz.plot(np.hypot(targets[0], targets[1]) * 1000.0, targets[2] * 1000.0, "o", color="tab:red", markersize=5,
+            markerfacecolor="none", label="targets (key points)")
     xz.set_xlabel("x (radial, in the attachment plane) [mm]")
     xz.set_ylabel("z [mm]")
     xz.set_aspect("equal", adjustable="datalim")
@@ -191,11 +194,25 @@ def _run_cylinders(columns, plan: Plan, path: Path, title: str) -> Path:
     return _save(figure, path)
 
 
-def _run_joints(columns, path: Path, title: str) -> Path:
-    names = [("mechanics.joint.theta1", JOINT_LABELS[0]), ("mechanics.joint.theta2", JOINT_LABELS[1]),
-             ("mechanics.joint.theta3", JOINT_LABELS[2]), ("mechanics.joint.theta4", JOINT_LABELS[3])]
-    return _series(columns["time"], names, columns, 180.0 / np.pi, "joint angle [deg]", path,
-                   f"{title}: joint angles")
+def _run_joints(columns, plan: Plan, path: Path, title: str) -> Path:
+    """The joint angles against the plan's (dashed), the telescope's a3 below."""
+    figure, (angles, arm) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, height_ratios=(3, 1))
+    for index, (label, column) in enumerate(zip(JOINT_LABELS, (0, 1, 2, 4))):
+        name = ("theta1", "theta2", "theta3", "theta4")[index]
+        angles.plot(plan.time, np.degrees(plan.joints[:, column]), "--", color=f"C{index}", linewidth=0.9)
+        angles.plot(columns["time"], np.degrees(columns[f"mechanics.joint.{name}"]), color=f"C{index}", label=label)
+    angles.plot([], [], "--", color="0.4", linewidth=0.9, label="plan")
+    angles.set_ylabel("joint angle [deg]")
+    angles.legend(fontsize="x-small", ncol=5)
+    arm.plot(plan.time, plan.joints[:, 3] * 1000.0, "--", color="tab:purple", linewidth=0.9)
+    arm.plot(columns["time"], columns["mechanics.joint.a3"] * 1000.0, color="tab:purple")
+    arm.set_ylabel("$a_3$ [mm]")
+    arm.set_xlabel("time [s]")
+    for axis in (angles, arm):
+        axis.grid(True, alpha=0.3)
+        _keypoint_lines(axis, plan)
+    angles.set_title(f"{title}: joint angles against the plan")
+    return _save(figure, path)
 
 
 def _pump(columns, path: Path, title: str) -> Path:
