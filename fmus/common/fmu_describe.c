@@ -474,7 +474,8 @@ static void append_capabilities(text_buffer *b, int argc, char **argv)
     int i;
     append(b, " canBeInstantiatedOnlyOncePerProcess=\"false\" canNotUseMemoryManagementFunctions=\"false\""
               " canGetAndSetFMUstate=\"true\" canSerializeFMUstate=\"true\""
-              " providesDirectionalDerivative=\"false\">\n");
+              " providesDirectionalDerivative=\"%s\">\n",
+           model->partials != NULL ? "true" : "false");
     append(b, "    <SourceFiles>\n");
     for (i = 0; i < argc; ++i) {
         append(b, "      <File name=\"");

@@ -111,6 +111,14 @@ typedef struct {
      * table_columns values, time first, then the Real outputs in value-reference order. */
     double *table;
     size_t table_rows, table_columns;
+    /* The model's partial derivatives (fmu_model.partials; all NULL without): the matrix, where
+     * each variable sits in it by value reference and by struct slot (fmu_jacobian), and whether
+     * it holds the current values' partials. Not part of FMU states: a restored state refills it. */
+    double *jacobian;
+    size_t jacobian_rows, jacobian_columns;
+    size_t *row_of_vr, *column_of_vr;
+    size_t *row_at, *column_at;
+    int jacobian_current;
     fmu_frame frame;
 } fmu_instance;
 
@@ -386,6 +394,7 @@ static fmi2Status update_calculated(fmu_instance *fi, const char *function)
         fi->model->evaluate(fi->data, fi->frame.time);
     }
     fi->frame.values_stale = 0;
+    fi->jacobian_current = 0;
     return fmi2OK;
 }
 
@@ -504,6 +513,7 @@ static void reset_to_start(fmu_instance *fi)
         m->reset(fi->data);
     }
     memset(&fi->frame, 0, sizeof fi->frame);
+    fi->jacobian_current = 0;
     fi->frame.phase = PHASE_INSTANTIATED;
     fi->frame.time = m->default_experiment.start_time;
     fi->frame.start_time = m->default_experiment.start_time;
@@ -519,7 +529,7 @@ static void reset_to_start(fmu_instance *fi)
 static void release(fmu_instance *fi)
 {
     fmi2CallbackFreeMemory free_memory = fi->callbacks.freeMemory;
-    void *parts[7];
+    void *parts[12];
     size_t i;
     parts[0] = fi->name;
     parts[1] = fi->state_vr;
@@ -528,6 +538,11 @@ static void release(fmu_instance *fi)
     parts[4] = fi->trial;
     parts[5] = fi->data;
     parts[6] = fi->table;
+    parts[7] = fi->jacobian;
+    parts[8] = fi->row_of_vr;
+    parts[9] = fi->column_of_vr;
+    parts[10] = fi->row_at;
+    parts[11] = fi->column_at;
     for (i = 0; i < sizeof parts / sizeof parts[0]; ++i) {
         if (parts[i] != NULL) {
             free_memory(parts[i]);
@@ -802,6 +817,62 @@ static int load_table(fmu_instance *fi, const char *location)
 
 #endif
 
+/* The rows of the model's Jacobian (fmu_model.h, fmu_jacobian): derivatives and the Real outputs
+ * that are not states. */
+static int is_jacobian_row(const fmu_instance *fi, size_t vr)
+{
+    const fmu_variable *v = &fi->model->variables[vr];
+    return v->type == FMU_REAL && (v->derivative_of != NULL || v->causality == FMU_OUTPUT) &&
+           fi->column_of_vr[vr] >= fi->state_count;
+}
+
+/* fmi2Instantiate's part for a model with partials: the matrix and its index maps, so that
+ * fmi2GetDirectionalDerivative allocates nothing. 0 on success, 1 out of memory. */
+static int allocate_jacobian(fmu_instance *fi)
+{
+    const fmu_model *m = fi->model;
+    const fmi2CallbackAllocateMemory allocate = fi->callbacks.allocateMemory;
+    const size_t slots = m->data_size / sizeof(double) + 1;
+    size_t i, columns = fi->state_count;
+    fi->row_of_vr = (size_t *)allocate(m->variable_count + 1, sizeof(size_t));
+    fi->column_of_vr = (size_t *)allocate(m->variable_count + 1, sizeof(size_t));
+    fi->row_at = (size_t *)allocate(slots, sizeof(size_t));
+    fi->column_at = (size_t *)allocate(slots, sizeof(size_t));
+    if (fi->row_of_vr == NULL || fi->column_of_vr == NULL || fi->row_at == NULL || fi->column_at == NULL) {
+        return 1;
+    }
+    for (i = 0; i < m->variable_count; ++i) {
+        fi->row_of_vr[i] = fi->column_of_vr[i] = FMU_NOT_IN_JACOBIAN;
+    }
+    for (i = 0; i < slots; ++i) {
+        fi->row_at[i] = fi->column_at[i] = FMU_NOT_IN_JACOBIAN;
+    }
+    for (i = 0; i < fi->state_count; ++i) {
+        fi->column_of_vr[fi->state_vr[i]] = i;
+    }
+    for (i = 0; i < m->variable_count; ++i) {
+        const fmu_variable *v = &m->variables[i];
+        if (v->type == FMU_REAL && v->causality == FMU_INPUT && v->variability == FMU_CONTINUOUS) {
+            fi->column_of_vr[i] = columns++;
+        }
+    }
+    fi->jacobian_columns = columns;
+    for (i = 0; i < m->variable_count; ++i) {
+        if (is_jacobian_row(fi, i)) {
+            fi->row_of_vr[i] = fi->jacobian_rows++;
+        }
+    }
+    for (i = 0; i < m->variable_count; ++i) {
+        const fmu_variable *v = &m->variables[i];
+        if (v->type == FMU_REAL) {
+            fi->row_at[v->offset / sizeof(double)] = fi->row_of_vr[i];
+            fi->column_at[v->offset / sizeof(double)] = fi->column_of_vr[i];
+        }
+    }
+    fi->jacobian = (double *)allocate(fi->jacobian_rows * fi->jacobian_columns + 1, sizeof(double));
+    return fi->jacobian == NULL;
+}
+
 static size_t count_states(const fmu_model *m)
 {
     size_t i, n = 0;
@@ -874,6 +945,11 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             fi->state_vr[n] = *m->variables[i].derivative_of;
             ++n;
         }
+    }
+    if (m->partials != NULL && allocate_jacobian(fi) != 0) {
+        log_text(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
+        release(fi);
+        return NULL;
     }
     if (m->table_file != NULL && load_table(fi, fmuResourceLocation) != 0) {
         release(fi);
@@ -1202,6 +1278,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate)
     }
     memcpy(&fi->frame, bytes + sizeof(fmu_state_header), sizeof fi->frame);
     memcpy(fi->data, bytes + sizeof(fmu_state_header) + sizeof fi->frame, fi->model->data_size);
+    fi->jacobian_current = 0;
     return fmi2OK;
 }
 
@@ -1279,16 +1356,161 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
     return fmi2OK;
 }
 
+/* Directional derivatives (FMI 2.0, section 2.1.9): dvUnknown = J dvKnown, J the partial
+ * derivatives of the unknowns with respect to the knowns in the current mode:
+ *   Model Exchange, after initialization: unknowns the derivatives and Real outputs, knowns the
+ *     states and the continuous Real inputs;
+ *   Co-Simulation, after initialization: the same unknowns, knowns the continuous Real inputs
+ *     (the FMU integrates its states itself, the importer cannot change them);
+ *   Initialization Mode: unknowns the derivatives and the Real outputs that are not states (the
+ *     initial unknowns this FMU differentiates), knowns the continuous Real inputs and the
+ *     states with initial exact (settable now), each only if no other state is calculated from
+ *     it at initialization: then the equations' partials hold as they do while running.
+ * A state that is an output has the partials of the identity. The model's matrix
+ * (fmu_model.partials) is filled once per point and reused until anything changes. */
+
+/* NULL if the variable may be a known in the current mode, else why not. */
+static const char *why_not_known(const fmu_instance *fi, fmi2ValueReference vr)
+{
+    const fmu_variable *v = variable(fi, vr);
+    const int initializing = fi->frame.phase == PHASE_INITIALIZATION;
+    size_t i;
+    if (v == NULL || fi->column_of_vr[vr] == FMU_NOT_IN_JACOBIAN) {
+        return "it is neither a continuous state nor a continuous Real input";
+    }
+    if (v->causality == FMU_INPUT) {
+        if (!initializing) {
+            return NULL;
+        }
+    } else if (initializing) {
+        if (v->initial != FMU_EXACT) {
+            return "in Initialization Mode a state is a known only with initial=\"exact\"";
+        }
+    } else if (fi->type == fmi2CoSimulation) {
+        return "in Co-Simulation the states are the FMU's own (the knowns are the continuous Real inputs)";
+    } else {
+        return NULL;
+    }
+    for (i = 0; i < fi->state_count; ++i) { /* initializing: no calculated state may follow from it */
+        const fmu_variable *state = &fi->model->variables[fi->state_vr[i]];
+        const fmu_dependencies *d = state->initially_depends_on;
+        size_t k;
+        if (state->initial == FMU_EXACT) {
+            continue;
+        }
+        if (d == NULL) {
+            return "a state calculated at initialization may depend on it";
+        }
+        for (k = 0; k < d->count; ++k) {
+            if (d->value_references[k] == vr) {
+                return "a state calculated at initialization depends on it";
+            }
+        }
+    }
+    return NULL;
+}
+
+/* NULL if the variable may be an unknown in the current mode, else why not. */
+static const char *why_not_unknown(const fmu_instance *fi, fmi2ValueReference vr)
+{
+    const fmu_variable *v = variable(fi, vr);
+    if (v != NULL && fi->row_of_vr[vr] != FMU_NOT_IN_JACOBIAN) {
+        return NULL;
+    }
+    if (v == NULL || v->type != FMU_REAL || v->causality != FMU_OUTPUT) {
+        return "it is neither a derivative nor a Real output";
+    }
+    if (fi->frame.phase == PHASE_INITIALIZATION) {
+        return "it is a state: in Initialization Mode it is a known (initial=\"exact\") or follows from parameters";
+    }
+    return NULL; /* a state that is an output */
+}
+
+/* d(unknown)/d(known) from the model's matrix; a state output's is the identity's. */
+static double partial(const fmu_instance *fi, fmi2ValueReference unknown, fmi2ValueReference known)
+{
+    const size_t row = fi->row_of_vr[unknown], column = fi->column_of_vr[known];
+    if (row == FMU_NOT_IN_JACOBIAN) {
+        return column == fi->column_of_vr[unknown] ? 1.0 : 0.0;
+    }
+    return fi->jacobian[row * fi->jacobian_columns + column];
+}
+
 fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
                                         const fmi2ValueReference vKnown_ref[], size_t nKnown,
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
-    fmu_instance *fi = enter(c, "fmi2GetDirectionalDerivative", PHASES_GET);
-    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    static const char function[] = "fmi2GetDirectionalDerivative";
+    fmu_instance *fi = enter(c, function, PHASES_GET);
+    size_t i, k;
     if (fi == NULL) {
         return fmi2Error;
     }
-    return fail(fi, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative=\"false\")");
+    if (fi->model->partials == NULL) {
+        return fail(fi, "%s: not provided (providesDirectionalDerivative=\"false\")", function);
+    }
+    if ((nUnknown > 0 && (vUnknown_ref == NULL || dvUnknown == NULL)) ||
+        (nKnown > 0 && (vKnown_ref == NULL || dvKnown == NULL))) {
+        return fail(fi, "%s: vUnknown_ref[], vKnown_ref[], dvKnown[] or dvUnknown[] is NULL", function);
+    }
+    for (k = 0; k < nKnown; ++k) {
+        const char *why = why_not_known(fi, vKnown_ref[k]);
+        if (why != NULL) {
+            const fmu_variable *v = variable(fi, vKnown_ref[k]);
+            return fail(fi, "%s: %s (value reference %u) is not a known of %s in %s: %s", function,
+                        v != NULL ? v->name : "(none)", vKnown_ref[k], fi->model->identifier,
+                        phase_name(fi->frame.phase), why);
+        }
+        if (!isfinite(dvKnown[k])) {
+            return fail(fi, "%s: dvKnown = %g for %s refused: only finite values are accepted", function, dvKnown[k],
+                        variable(fi, vKnown_ref[k])->name);
+        }
+    }
+    for (i = 0; i < nUnknown; ++i) {
+        const char *why = why_not_unknown(fi, vUnknown_ref[i]);
+        if (why != NULL) {
+            const fmu_variable *v = variable(fi, vUnknown_ref[i]);
+            return fail(fi, "%s: %s (value reference %u) is not an unknown of %s in %s: %s", function,
+                        v != NULL ? v->name : "(none)", vUnknown_ref[i], fi->model->identifier,
+                        phase_name(fi->frame.phase), why);
+        }
+    }
+    if (update_calculated(fi, function) != fmi2OK) {
+        return fmi2Error;
+    }
+    if (!fi->jacobian_current) {
+        fmu_jacobian j;
+        const size_t entries = fi->jacobian_rows * fi->jacobian_columns;
+        for (k = 0; k < entries; ++k) {
+            fi->jacobian[k] = NAN;
+        }
+        j.entries = fi->jacobian;
+        j.columns = fi->jacobian_columns;
+        j.row_at = fi->row_at;
+        j.column_at = fi->column_at;
+        j.slots = fi->model->data_size / sizeof(double) + 1;
+        fi->model->partials(fi->data, fi->frame.time, &j);
+        fi->jacobian_current = 1;
+    }
+    for (i = 0; i < nUnknown; ++i) {
+        double sum = 0.0;
+        for (k = 0; k < nKnown; ++k) {
+            double entry;
+            if (dvKnown[k] == 0.0) {
+                continue; /* whatever the partial, it adds nothing */
+            }
+            entry = partial(fi, vUnknown_ref[i], vKnown_ref[k]);
+            if (!isfinite(entry)) {
+                return fail(fi, "%s: %s provides no partial derivative of %s with respect to %s at t = %.17g s%s",
+                            function, fi->model->identifier, variable(fi, vUnknown_ref[i])->name,
+                            variable(fi, vKnown_ref[k])->name, fi->frame.time,
+                            isnan(entry) ? "" : " (not finite there)");
+            }
+            sum += entry * dvKnown[k];
+        }
+        dvUnknown[i] = sum;
+    }
+    return fmi2OK;
 }
 
 /* ------------------------------------------------------------------------------------------------

@@ -8,6 +8,9 @@
  *     x -> x + jump  at t_0 + k*period, k = 1, 2, ...
  *     y = x
  *
+ * Partial derivatives (fmi2GetDirectionalDerivative): d(dx/dt)/dx = -1/T, d(dx/dt)/du = 1/T,
+ * dy/dx = 1, dy/du = 0.
+ *
  * advance() uses the exact solution x(t1) = u + (x(t0) - u)*exp(-(t1 - t0)/T), and fails (the
  * framework then returns fmi2Discard) when x would exceed x_limit.
  */
@@ -68,6 +71,16 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     return 0;
 }
 
+static void partials(const void *data, double time, fmu_jacobian *jacobian)
+{
+    const lag *m = (const lag *)data;
+    (void)time;
+    fmu_set_partial(jacobian, offsetof(lag, dx), offsetof(lag, x), -1.0 / m->time_constant);
+    fmu_set_partial(jacobian, offsetof(lag, dx), offsetof(lag, u), 1.0 / m->time_constant);
+    fmu_zero_partials_of(jacobian, offsetof(lag, y));
+    fmu_set_partial(jacobian, offsetof(lag, y), offsetof(lag, x), 1.0);
+}
+
 static int validate(const void *data, char *why, size_t why_size)
 {
     const lag *m = (const lag *)data;
@@ -113,4 +126,5 @@ const fmu_model fmu_model_definition = {
     .evaluate = evaluate,
     .event_update = event_update,
     .advance = advance,
+    .partials = partials,
 };

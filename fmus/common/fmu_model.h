@@ -100,6 +100,49 @@ typedef struct {
     double start_time, stop_time, tolerance, step_size;
 } fmu_experiment;
 
+/* The model's partial derivatives (fmu_model.partials), a dense matrix the framework owns:
+ *     rows:    the derivatives, then the Real outputs that are not states, each in value-reference order;
+ *     columns: the continuous states (state vector order), then the continuous Real inputs.
+ * The model addresses an entry by where the two variables live in its struct (offsetof), so that
+ * it writes d(dxdt[i])/d(x[k]) in its own terms. Before partials() runs, every entry is NAN: an
+ * entry the model leaves NAN is one it does not provide there, and fmi2GetDirectionalDerivative
+ * refuses a seed that needs it (naming both variables) instead of returning a wrong number.
+ * A filled matrix rather than a forward-mode callback (J v per call): the models' Jacobians are
+ * small (tens of rows and columns), the stiff ones are assembled analytically for their own
+ * integrators anyway, and an importer that builds a Jacobian asks column by column, so one fill
+ * serves all of its calls at one point. */
+#define FMU_NOT_IN_JACOBIAN ((size_t)-1)
+typedef struct {
+    double *entries;         /* row-major */
+    size_t columns;
+    const size_t *row_at;    /* by offset / sizeof(double): the row of the variable there, or FMU_NOT_IN_JACOBIAN */
+    const size_t *column_at; /* likewise its column */
+    size_t slots;            /* entries of row_at and column_at */
+} fmu_jacobian;
+
+/* d(variable at offset `of`)/d(variable at offset `by`) = value; nothing if either is not in the matrix. */
+static inline void fmu_set_partial(fmu_jacobian *j, size_t of, size_t by, double value)
+{
+    const size_t row = of / sizeof(double) < j->slots ? j->row_at[of / sizeof(double)] : FMU_NOT_IN_JACOBIAN;
+    const size_t column = by / sizeof(double) < j->slots ? j->column_at[by / sizeof(double)] : FMU_NOT_IN_JACOBIAN;
+    if (row != FMU_NOT_IN_JACOBIAN && column != FMU_NOT_IN_JACOBIAN) {
+        j->entries[row * j->columns + column] = value;
+    }
+}
+
+/* The row of the variable at offset `of` is zero wherever the model writes no other value: its
+ * structural zeros, declared once instead of entry by entry. */
+static inline void fmu_zero_partials_of(fmu_jacobian *j, size_t of)
+{
+    const size_t row = of / sizeof(double) < j->slots ? j->row_at[of / sizeof(double)] : FMU_NOT_IN_JACOBIAN;
+    size_t k;
+    if (row != FMU_NOT_IN_JACOBIAN) {
+        for (k = 0; k < j->columns; ++k) {
+            j->entries[row * j->columns + k] = 0.0;
+        }
+    }
+}
+
 typedef struct {
     const char *identifier;   /* modelIdentifier, the binary's and the .fmu's name */
     const char *description;  /* one sentence for the XML and the documentation */
@@ -151,6 +194,12 @@ typedef struct {
      * failure nonzero and why[]: the framework restores the struct to t_from and returns
      * fmi2Discard. Required when the table has states. */
     int (*advance)(void *data, double t_from, double t_to, double tolerance, char *why, size_t why_size);
+    /* Partial derivatives of the derivatives and Real outputs with respect to the states and the
+     * continuous Real inputs (fmu_jacobian above), at the values evaluate() has just computed for
+     * this time. With it the FMU declares providesDirectionalDerivative="true" and the framework
+     * answers fmi2GetDirectionalDerivative as J * dvKnown from this matrix, kept until anything it
+     * depends on changes; without it (NULL) the call is refused. */
+    void (*partials)(const void *data, double time, fmu_jacobian *jacobian);
 } fmu_model;
 
 extern const fmu_model fmu_model_definition;
