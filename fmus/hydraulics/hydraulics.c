@@ -79,6 +79,16 @@ static double metering_opening(double spool, double overlap)
     return spool < 0.0 ? -opening : opening;
 }
 
+/* d|opening|/d(spool): the edge's travel inside its open range, 0 in the overlap and at the stops. */
+static double metering_opening_slope(double spool, double overlap)
+{
+    const double travel = fabs(spool);
+    if (travel <= overlap || travel >= 1.0) {
+        return 0.0;
+    }
+    return (spool < 0.0 ? -1.0 : 1.0) / (1.0 - overlap);
+}
+
 /* How far the section's LS pick-up passes its load pressure to the LS line: it opens over the
  * overlap stroke, before the metering edge does, so the LS signal (and the pump pressure) rises
  * as the lever leaves neutral and is continuous in the spool position. */
@@ -88,6 +98,14 @@ static double ls_pickup(double spool, double overlap)
         return spool != 0.0 ? 1.0 : 0.0;
     }
     return fmin(fabs(spool) / overlap, 1.0);
+}
+
+static double ls_pickup_slope(double spool, double overlap)
+{
+    if (overlap <= 0.0 || fabs(spool) >= overlap) {
+        return 0.0;
+    }
+    return (spool < 0.0 ? -1.0 : 1.0) / overlap;
 }
 
 /* Pressure build-up in a volume (Merritt, Hydraulic Control Systems, eq. 3-5):
@@ -122,18 +140,34 @@ double frame_displacement(const hydraulic_parameters *p)
     return p->gear_ratio * p->motor_displacement;
 }
 
-void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
-                     const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
-                     stiff_jacobian *jacobian)
+/* The rates, and the partials the integrator (jacobian: the stiff block) or an importer (partials:
+ * all of them) asks for; both NULL: the rates alone. */
+static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
+                    const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
+                    stiff_jacobian *jacobian, hydraulic_partials *partials)
 {
     /* Net flow into each volume (the chambers and the pump line, indexed by their pressure state)
-     * and, for the Jacobian, its slope with respect to every stiff state. */
-    enum { VOLUMES = X_PUMP_PRESSURE + 1 };
+     * and, for the Jacobian, its slope with respect to every known (hydraulics.h, K_*); the rows
+     * after the volumes hold the slopes of what is summed besides the flows (throttling power,
+     * section flows, LS signal). The integrator needs only the volumes' stiff columns. */
+    enum {
+        VOLUMES = X_PUMP_PRESSURE + 1,
+        ROW_THROTTLING = VOLUMES,
+        ROW_SECTION_FLOW,
+        ROW_LS = ROW_SECTION_FLOW + SECTION_COUNT,
+        SLOPE_ROWS
+    };
     double flow[VOLUMES], volume[VOLUMES];
-    double slope[VOLUMES][STIFF_STATE_COUNT];
-    double opening[SECTION_COUNT], conductance[SECTION_COUNT];
+    double slope[SLOPE_ROWS][KNOWN_COUNT];
+    double volume_slope[VOLUMES]; /* d(volume)/d(its cylinder's stroke position) */
+    int volume_cylinder[VOLUMES]; /* whose length moves the volume (-1: none) */
+    double position_slope[CYLINDER_COUNT]; /* d(stroke position)/d(length): 0 outside the stroke */
+    double opening[SECTION_COUNT], conductance[SECTION_COUNT], opening_slope[SECTION_COUNT];
+    double delivered_spool_slope[SECTION_COUNT], pump_flow_row[KNOWN_COUNT];
+    double ls_spool_slope = 0.0; /* d(p_LS)/d(the lead section's spool) */
     int fed[SECTION_COUNT], drained[SECTION_COUNT];
-    const int want_slopes = jacobian != NULL;
+    const int want_all = partials != NULL;
+    const int want_slopes = jacobian != NULL || want_all;
     const double tank = p->tank_pressure;
     const double transition = p->laminar_transition;
     const double root_2_over_rho = sqrt(2.0 / p->density);
@@ -141,17 +175,31 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
     const double omega = p->spool_frequency;
     double ls = tank, ls_weight = 0.0, throttling = 0.0;
     double root, root_slope, metering_slope_sum = 0.0, delivered = 0.0;
-    int lead = -1; /* the chamber whose pressure is the LS signal (-1: none above tank) */
+    int lead = -1;         /* the chamber whose pressure is the LS signal (-1: none above tank) */
+    int lead_section = -1; /* and its section */
     int s, c, i, k;
 
     memset(flow, 0, sizeof flow);
     if (want_slopes) {
-        memset(slope, 0, sizeof slope);
+        memset(slope, 0, (want_all ? SLOPE_ROWS : VOLUMES) * sizeof slope[0]);
+        memset(pump_flow_row, 0, sizeof pump_flow_row);
+        for (i = 0; i < VOLUMES; i++) {
+            volume_slope[i] = 0.0;
+            volume_cylinder[i] = -1;
+        }
     }
 #define SLOPE(row, column, value)                                                                   \
     do {                                                                                            \
-        if (want_slopes) {                                                                          \
+        if (want_all || (want_slopes && (int)(row) < (int)VOLUMES && (int)(column) < (int)STIFF_STATE_COUNT)) { \
             slope[row][column] += (value);                                                          \
+        }                                                                                           \
+    } while (0)
+/* factor * d(p_LS): through the lead chamber's pressure and the lead section's pick-up */
+#define SLOPE_LS(row, factor)                                                                       \
+    do {                                                                                            \
+        if (lead >= 0) {                                                                            \
+            SLOPE(row, lead, (factor) * ls_weight);                                                 \
+            SLOPE(row, X_SPOOL + lead_section, (factor) * ls_spool_slope);                          \
         }                                                                                           \
     } while (0)
 
@@ -163,6 +211,7 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         dxdt[X_SPOOL_RATE + s] =
             omega * omega * (clamp(u->command[s], -1.0, 1.0) - spool) - 2.0 * p->spool_damping * omega * spool_rate;
         opening[s] = metering_opening(spool, p->spool_overlap);
+        opening_slope[s] = metering_opening_slope(spool, p->spool_overlap);
         conductance[s] = p->discharge_coefficient * p->metering_area[s] * root_2_over_rho;
         fed[s] = CHAMBER(s, spool >= 0.0 ? SIDE_A : SIDE_B);
         drained[s] = CHAMBER(s, spool >= 0.0 ? SIDE_B : SIDE_A);
@@ -172,9 +221,12 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         if (load > ls) {
             ls = load;
             ls_weight = pickup;
+            ls_spool_slope = ls_pickup_slope(spool, p->spool_overlap) * (x[fed[s]] - tank);
             lead = fed[s];
+            lead_section = s;
         }
     }
+    SLOPE_LS(ROW_LS, 1.0);
 
     /* Meter-in, post-compensated (LUDV): Q_i = Cd A_i sqrt(2 (p_pump - p_LS) / rho), one drop for
      * all sections; the compensator doubles as the load-holding check (no flow back to the pump). */
@@ -182,14 +234,23 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
     for (s = 0; s < SECTION_COUNT; s++) {
         const double gain = conductance[s] * fabs(opening[s]);
         const double q = gain * root;
+        const double q_spool = conductance[s] * opening_slope[s] * root; /* dq/d(own spool) */
+        const double drop = x[X_PUMP_PRESSURE] - x[fed[s]];
         flow[fed[s]] += q;
         delivered += q;
         metering_slope_sum += gain * root_slope;
+        delivered_spool_slope[s] = q_spool;
         SLOPE(fed[s], X_PUMP_PRESSURE, gain * root_slope);
-        if (lead >= 0) {
-            SLOPE(fed[s], lead, -gain * root_slope * ls_weight);
-        }
-        throttling += (x[X_PUMP_PRESSURE] - x[fed[s]]) * q; /* metering edge + compensator */
+        SLOPE_LS(fed[s], -gain * root_slope);
+        SLOPE(fed[s], X_SPOOL + s, q_spool);
+        SLOPE(ROW_SECTION_FLOW + s, X_PUMP_PRESSURE, gain * root_slope);
+        SLOPE_LS(ROW_SECTION_FLOW + s, -gain * root_slope);
+        SLOPE(ROW_SECTION_FLOW + s, X_SPOOL + s, q_spool);
+        throttling += drop * q; /* metering edge + compensator */
+        SLOPE(ROW_THROTTLING, X_PUMP_PRESSURE, q + drop * gain * root_slope);
+        SLOPE(ROW_THROTTLING, fed[s], -q);
+        SLOPE_LS(ROW_THROTTLING, -drop * gain * root_slope);
+        SLOPE(ROW_THROTTLING, X_SPOOL + s, drop * q_spool);
         if (out != NULL) {
             out->section_flow[s] = q;
         }
@@ -199,10 +260,16 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
      * pressure they let oil back in from the tank. */
     for (s = 0; s < SECTION_COUNT; s++) {
         const double gain = p->meter_out_area_ratio * conductance[s] * fabs(opening[s]);
-        const double q = gain * orifice_root(x[drained[s]] - tank, transition, &root_slope);
+        const double drop = x[drained[s]] - tank;
+        const double outlet_root = orifice_root(drop, transition, &root_slope);
+        const double q = gain * outlet_root;
+        const double q_spool = p->meter_out_area_ratio * conductance[s] * opening_slope[s] * outlet_root;
         flow[drained[s]] -= q;
         SLOPE(drained[s], drained[s], -gain * root_slope);
-        throttling += (x[drained[s]] - tank) * q;
+        SLOPE(drained[s], X_SPOOL + s, -q_spool);
+        throttling += drop * q;
+        SLOPE(ROW_THROTTLING, drained[s], q + drop * gain * root_slope);
+        SLOPE(ROW_THROTTLING, X_SPOOL + s, drop * q_spool);
     }
 
     /* Anti-cavitation (make-up) check valve on every port, from the tank. */
@@ -212,6 +279,7 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         flow[i] += q;
         SLOPE(i, i, -gain * root_slope);
         throttling += (tank - x[i]) * q;
+        SLOPE(ROW_THROTTLING, i, -q - (tank - x[i]) * gain * root_slope);
     }
 
     /* Cylinders: chamber volumes from the stroke position x = length - L_min (held inputs: the
@@ -222,7 +290,8 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         const int a = CHAMBER(CYLINDER_SECTION(c), SIDE_A), b = CHAMBER(CYLINDER_SECTION(c), SIDE_B);
         const double n = cyl->count;
         double cap_area, rod_side_area;
-        const double position = clamp(u->length[c] + u->velocity[c] * elapsed - cyl->min_length, 0.0, cyl->stroke);
+        const double travel = u->length[c] + u->velocity[c] * elapsed - cyl->min_length;
+        const double position = clamp(travel, 0.0, cyl->stroke);
         const double leak = n * cyl->leakage * (x[a] - x[b]);
         cylinder_areas(cyl, &cap_area, &rod_side_area);
         volume[a] = n * (cyl->dead_volume + cap_area * position);
@@ -233,16 +302,32 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         SLOPE(a, b, n * cyl->leakage);
         SLOPE(b, a, n * cyl->leakage);
         SLOPE(b, b, -n * cyl->leakage);
+        SLOPE(a, K_VELOCITY + c, -n * cap_area);
+        SLOPE(b, K_VELOCITY + c, n * rod_side_area);
+        if (want_all) {
+            position_slope[c] = travel > 0.0 && travel < cyl->stroke ? 1.0 : 0.0;
+            volume_slope[a] = n * cap_area;
+            volume_slope[b] = -n * rod_side_area;
+            volume_cylinder[a] = volume_cylinder[b] = c;
+        }
         throttling += (x[a] - x[b]) * leak;
+        SLOPE(ROW_THROTTLING, a, 2.0 * leak);
+        SLOPE(ROW_THROTTLING, b, -2.0 * leak);
         for (k = 0; k < 2; k++) {
             const int port = k == 0 ? a : b;
             const double q = relief_flow(x[port] - p->port_relief_pressure, relief_gradient, transition, &root_slope);
             flow[port] -= q;
             SLOPE(port, port, -root_slope);
             throttling += (x[port] - tank) * q;
+            SLOPE(ROW_THROTTLING, port, q + (x[port] - tank) * root_slope);
         }
         if (out != NULL) {
             out->force[c] = n * ((x[a] - tank) * cap_area - (x[b] - tank) * rod_side_area);
+        }
+        if (want_all) {
+            memset(partials->force[c], 0, sizeof partials->force[c]);
+            partials->force[c][a] = n * cap_area;
+            partials->force[c][b] = -n * rod_side_area;
         }
     }
 
@@ -267,9 +352,18 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         SLOPE(a, b, across_slope);
         SLOPE(b, a, across_slope);
         SLOPE(b, b, -across_slope);
+        SLOPE(a, K_SWING_SPEED, -displacement);
+        SLOPE(b, K_SWING_SPEED, displacement);
         throttling += (x[a] - x[b]) * across;
+        SLOPE(ROW_THROTTLING, a, across + (x[a] - x[b]) * across_slope);
+        SLOPE(ROW_THROTTLING, b, -across - (x[a] - x[b]) * across_slope);
         if (out != NULL) {
             out->torque = displacement * (x[a] - x[b]);
+        }
+        if (want_all) {
+            memset(partials->torque, 0, sizeof partials->torque);
+            partials->torque[a] = displacement;
+            partials->torque[b] = -displacement;
         }
     }
 
@@ -284,10 +378,13 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         flow[X_PUMP_PRESSURE] = x[X_PUMP_FLOW] - delivered - q_relief - q_leak;
         SLOPE(X_PUMP_PRESSURE, X_PUMP_FLOW, 1.0);
         SLOPE(X_PUMP_PRESSURE, X_PUMP_PRESSURE, -metering_slope_sum - relief_slope - p->pump_leakage);
-        if (lead >= 0) {
-            SLOPE(X_PUMP_PRESSURE, lead, metering_slope_sum * ls_weight);
+        SLOPE_LS(X_PUMP_PRESSURE, metering_slope_sum);
+        for (s = 0; s < SECTION_COUNT; s++) {
+            SLOPE(X_PUMP_PRESSURE, X_SPOOL + s, -delivered_spool_slope[s]);
         }
         throttling += (x[X_PUMP_PRESSURE] - tank) * (q_relief + q_leak);
+        SLOPE(ROW_THROTTLING, X_PUMP_PRESSURE,
+              q_relief + q_leak + (x[X_PUMP_PRESSURE] - tank) * (relief_slope + p->pump_leakage));
     }
 
     /* LS pump regulator. Set point: p_LS + margin, capped at the main relief setting (pressure
@@ -317,13 +414,22 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         dxdt[X_PUMP_FLOW] = (clamp(command, 0.0, p->pump_max_flow) - x[X_PUMP_FLOW]) / p->pump_time_constant;
         if (want_slopes) {
             const int regulating = command > 0.0 && command < p->pump_max_flow;
-            memset((*jacobian)[X_PUMP_FLOW], 0, sizeof (*jacobian)[X_PUMP_FLOW]);
-            (*jacobian)[X_PUMP_FLOW][X_PUMP_FLOW] = -1.0 / p->pump_time_constant;
+            pump_flow_row[X_PUMP_FLOW] = -1.0 / p->pump_time_constant;
             if (regulating) {
-                (*jacobian)[X_PUMP_FLOW][X_PUMP_PRESSURE] = -gain / p->pump_time_constant;
+                pump_flow_row[X_PUMP_PRESSURE] = -gain / p->pump_time_constant;
                 if (lead >= 0) {
-                    (*jacobian)[X_PUMP_FLOW][lead] = command_slope_ls * ls_weight / p->pump_time_constant;
+                    pump_flow_row[lead] = command_slope_ls * ls_weight / p->pump_time_constant;
+                    pump_flow_row[X_SPOOL + lead_section] += command_slope_ls * ls_spool_slope / p->pump_time_constant;
                 }
+                for (s = 0; s < SECTION_COUNT; s++) { /* the demand follows every opening */
+                    pump_flow_row[X_SPOOL + s] += conductance[s] * opening_slope[s] * target_root / p->pump_time_constant;
+                }
+            }
+            if (jacobian != NULL) {
+                memcpy((*jacobian)[X_PUMP_FLOW], pump_flow_row, sizeof (*jacobian)[X_PUMP_FLOW]);
+            }
+            if (want_all) {
+                memcpy(partials->rate[X_PUMP_FLOW], pump_flow_row, sizeof partials->rate[X_PUMP_FLOW]);
             }
         }
     }
@@ -334,13 +440,27 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         const double stiffness = p->bulk_modulus / volume[i];
         const double phi = cavitation_factor(x[i], flow[i], tank, &phi_slope);
         dxdt[i] = stiffness * phi * flow[i];
-        if (want_slopes) {
+        if (jacobian != NULL) {
             for (k = 0; k < STIFF_STATE_COUNT; k++) {
                 (*jacobian)[i][k] = stiffness * phi * slope[i][k];
             }
             (*jacobian)[i][i] += stiffness * phi_slope * flow[i];
         }
+        if (want_all) {
+            double *row = partials->rate[i];
+            for (k = 0; k < KNOWN_COUNT; k++) {
+                row[k] = stiffness * phi * slope[i][k];
+            }
+            row[i] += stiffness * phi_slope * flow[i];
+            c = volume_cylinder[i];
+            if (c >= 0) { /* the stiffness beta / V follows the stroke position: d/dV = -dxdt / V */
+                const double volume_rate = -dxdt[i] / volume[i] * volume_slope[i] * position_slope[c];
+                row[K_LENGTH + c] += volume_rate;
+                row[K_VELOCITY + c] += volume_rate * elapsed;
+            }
+        }
     }
+#undef SLOPE_LS
 #undef SLOPE
 
     /* Energies: hydraulic power drawn from the pump, and the heat of every restriction. */
@@ -351,4 +471,40 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         out->pump_power = dxdt[X_PUMP_ENERGY];
         out->throttling_power = throttling;
     }
+    if (want_all) {
+        /* the spools: linear; the energies: their powers */
+        for (s = 0; s < SECTION_COUNT; s++) {
+            double *position_row = partials->rate[X_SPOOL + s], *rate_row = partials->rate[X_SPOOL_RATE + s];
+            memset(position_row, 0, sizeof partials->rate[0]);
+            memset(rate_row, 0, sizeof partials->rate[0]);
+            position_row[X_SPOOL_RATE + s] = 1.0;
+            rate_row[X_SPOOL + s] = -omega * omega;
+            rate_row[X_SPOOL_RATE + s] = -2.0 * p->spool_damping * omega;
+            rate_row[K_COMMAND + s] = fabs(u->command[s]) <= 1.0 ? omega * omega : 0.0;
+        }
+        memset(partials->pump_power, 0, sizeof partials->pump_power);
+        partials->pump_power[X_PUMP_PRESSURE] = x[X_PUMP_FLOW];
+        partials->pump_power[X_PUMP_FLOW] = x[X_PUMP_PRESSURE] - tank;
+        memcpy(partials->rate[X_PUMP_ENERGY], partials->pump_power, sizeof partials->pump_power);
+        memcpy(partials->throttling_power, slope[ROW_THROTTLING], sizeof partials->throttling_power);
+        memcpy(partials->rate[X_THROTTLING_ENERGY], slope[ROW_THROTTLING], sizeof partials->throttling_power);
+        memcpy(partials->ls_pressure, slope[ROW_LS], sizeof partials->ls_pressure);
+        for (s = 0; s < SECTION_COUNT; s++) {
+            memcpy(partials->section_flow[s], slope[ROW_SECTION_FLOW + s], sizeof partials->section_flow[s]);
+        }
+    }
+}
+
+void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
+                     const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
+                     stiff_jacobian *jacobian)
+{
+    circuit(p, u, elapsed, x, dxdt, out, jacobian, NULL);
+}
+
+void hydraulic_rates_and_partials(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
+                                  const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
+                                  hydraulic_partials *partials)
+{
+    circuit(p, u, elapsed, x, dxdt, out, NULL, partials);
 }

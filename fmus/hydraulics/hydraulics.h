@@ -76,6 +76,28 @@ typedef struct {
 /* The stiff block of the Jacobian, d(rate of stiff state i) / d(stiff state k). */
 typedef double stiff_jacobian[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
 
+/* Every partial derivative an implicit solver of the coupled system needs (hydraulic_partials):
+ * of the state rates and the outputs with respect to the knowns, the states followed by the
+ * inputs in this order. */
+enum {
+    K_COMMAND = STATE_COUNT,                 /* SECTION_COUNT valve commands */
+    K_LENGTH = K_COMMAND + SECTION_COUNT,    /* CYLINDER_COUNT cylinder lengths */
+    K_VELOCITY = K_LENGTH + CYLINDER_COUNT,  /* CYLINDER_COUNT cylinder velocities */
+    K_SWING_ANGLE = K_VELOCITY + CYLINDER_COUNT,
+    K_SWING_SPEED,
+    KNOWN_COUNT
+};
+
+typedef struct {
+    double rate[STATE_COUNT][KNOWN_COUNT];
+    double force[CYLINDER_COUNT][KNOWN_COUNT];
+    double torque[KNOWN_COUNT];
+    double section_flow[SECTION_COUNT][KNOWN_COUNT];
+    double ls_pressure[KNOWN_COUNT];
+    double pump_power[KNOWN_COUNT];
+    double throttling_power[KNOWN_COUNT];
+} hydraulic_partials;
+
 /* A cylinder's piston areas, m^2: the cap side and the annulus on the rod side (one cylinder). */
 void cylinder_areas(const cylinder_parameters *cyl, double *cap, double *rod_side);
 
@@ -87,5 +109,11 @@ double frame_displacement(const hydraulic_parameters *p);
 void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
                      const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
                      stiff_jacobian *jacobian);
+
+/* The same, with every partial derivative (exact, piecewise: at a kink of the circuit, such as a
+ * valve edge opening or the LS signal changing section, the slope of the side the state is on). */
+void hydraulic_rates_and_partials(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
+                                  const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
+                                  hydraulic_partials *partials);
 
 #endif

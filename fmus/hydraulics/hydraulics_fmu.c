@@ -163,6 +163,58 @@ static void evaluate(void *data, double time)
     hydraulic_rates(&m->parameters, &m->inputs, 0.0, m->x, m->dxdt, &m->outputs, NULL);
 }
 
+/* Where each known of hydraulic_partials (hydraulics.h, K_*) lives in the struct. */
+static size_t known_offset(int k)
+{
+    const size_t real = sizeof(double);
+    if (k < STATE_COUNT) {
+        return offsetof(hydraulics, x) + (size_t)k * real;
+    }
+    if (k < K_LENGTH) {
+        return offsetof(hydraulics, inputs.command) + (size_t)(k - K_COMMAND) * real;
+    }
+    if (k < K_VELOCITY) {
+        return offsetof(hydraulics, inputs.length) + (size_t)(k - K_LENGTH) * real;
+    }
+    if (k < K_SWING_ANGLE) {
+        return offsetof(hydraulics, inputs.velocity) + (size_t)(k - K_VELOCITY) * real;
+    }
+    return k == K_SWING_ANGLE ? offsetof(hydraulics, inputs.swing_angle) : offsetof(hydraulics, inputs.swing_speed);
+}
+
+static void put_row(fmu_jacobian *jacobian, size_t of, const double row[KNOWN_COUNT])
+{
+    int k;
+    for (k = 0; k < KNOWN_COUNT; k++) {
+        fmu_set_partial(jacobian, of, known_offset(k), row[k]);
+    }
+}
+
+/* Every partial derivative, exact (hydraulics.c): the same equations as evaluate(). */
+static void partials(const void *data, double time, fmu_jacobian *jacobian)
+{
+    const hydraulics *m = data;
+    hydraulic_partials d;
+    double dxdt[STATE_COUNT];
+    hydraulic_outputs outputs;
+    int i;
+    (void)time;
+    hydraulic_rates_and_partials(&m->parameters, &m->inputs, 0.0, m->x, dxdt, &outputs, &d);
+    for (i = 0; i < STATE_COUNT; i++) {
+        put_row(jacobian, offsetof(hydraulics, dxdt) + (size_t)i * sizeof(double), d.rate[i]);
+    }
+    for (i = 0; i < CYLINDER_COUNT; i++) {
+        put_row(jacobian, offsetof(hydraulics, outputs.force) + (size_t)i * sizeof(double), d.force[i]);
+    }
+    for (i = 0; i < SECTION_COUNT; i++) {
+        put_row(jacobian, offsetof(hydraulics, outputs.section_flow) + (size_t)i * sizeof(double), d.section_flow[i]);
+    }
+    put_row(jacobian, offsetof(hydraulics, outputs.torque), d.torque);
+    put_row(jacobian, offsetof(hydraulics, outputs.ls_pressure), d.ls_pressure);
+    put_row(jacobian, offsetof(hydraulics, outputs.pump_power), d.pump_power);
+    put_row(jacobian, offsetof(hydraulics, outputs.throttling_power), d.throttling_power);
+}
+
 /* The port pressures start at their start values, raised on the side that carries the initial
  * load so that the pressure force (hydraulics.c) becomes the start values' own plus that load:
  * F = count ((pA - tank) A_cap - (pB - tank) A_rod) gains F0 with pA += F0 / (count A_cap) for
@@ -608,4 +660,5 @@ const fmu_model fmu_model_definition = {
     .initialize = initialize,
     .evaluate = evaluate,
     .advance = advance,
+    .partials = partials,
 };
