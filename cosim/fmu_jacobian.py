@@ -91,9 +91,14 @@ def _values(fmu: FMU2Model, lay: Layout, output_references: list[int]) -> NDArra
     return np.concatenate([dx, np.asarray(fmu.getReal(output_references), dtype=float)])
 
 
-def by_difference_quotients(fmu: FMU2Model, lay: Layout, relative_step: float = 1e-6) -> NDArray[np.float64]:
-    """Central differences, step relative_step * max(|value|, scale); a known within two steps of
-    an end of its range is differenced one-sidedly (second order) away from that end."""
+def by_difference_quotients(fmu: FMU2Model, lay: Layout, relative_step: float = 1e-6,
+                            side: str = "central") -> NDArray[np.float64]:
+    """Central differences (side "central"), step relative_step * max(|value|, scale), or
+    one-sided ones of second order ("forward", "backward": the slope on that side of a kink at
+    the point); a known within two steps of an end of its range is differenced one-sidedly away
+    from that end."""
+    if side not in ("central", "forward", "backward"):
+        raise ValueError(f"side {side!r} is not central, forward or backward")
     output_references = list(lay.unknown_references[lay.state_count:])
     x0 = states(fmu, lay)
     inputs = [k for k in lay.knowns if k.state_index is None]
@@ -113,9 +118,9 @@ def by_difference_quotients(fmu: FMU2Model, lay: Layout, relative_step: float = 
     for known in lay.knowns:
         v = x0[known.state_index] if known.state_index is not None else start[known.value_reference]
         h = relative_step * max(abs(v), known.scale)
-        if v + 2 * h > known.high:
+        if v + 2 * h > known.high or (side == "backward" and v - 2 * h >= known.low):
             column = (3 * at(known, v) - 4 * at(known, v - h) + at(known, v - 2 * h)) / (2 * h)
-        elif v - 2 * h < known.low:
+        elif v - 2 * h < known.low or side == "forward":
             column = (-3 * at(known, v) + 4 * at(known, v + h) - at(known, v + 2 * h)) / (2 * h)
         else:
             column = (at(known, v + h) - at(known, v - h)) / (2 * h)

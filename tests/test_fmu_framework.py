@@ -131,7 +131,9 @@ def test_model_description_is_complete_and_honest(name):
     for interface in (me, cs):
         assert interface.get("modelIdentifier") == name
         assert interface.get("canGetAndSetFMUstate") == interface.get("canSerializeFMUstate") == "true"
-        assert interface.get("providesDirectionalDerivative") == "false"
+        # the models with partial derivatives (tests/test_directional_derivatives.py) say so
+        provides = name in ("Hydraulics", "Mechanics", "FmuFrameworkTest")
+        assert interface.get("providesDirectionalDerivative") == ("true" if provides else "false")
         assert "needsExecutionTool" not in interface.attrib
     assert cs.get("canHandleVariableCommunicationStepSize") == "true"
     assert cs.get("canInterpolateInputs") == "false" and cs.get("maxOutputDerivativeOrder") == "0"

@@ -20,6 +20,26 @@ double seal_friction(const friction_params *f, double velocity, double pressure_
     return -count * (level * tanh(velocity / smoothing) + f->viscous * velocity);
 }
 
+/* d(seal_friction)/d(pressure_sum_gauge): through the Coulomb level, which also sets the
+ * breakaway level and, at high pressures, the smoothing speed. */
+double seal_friction_pressure_slope(const friction_params *f, double velocity, double pressure_sum_gauge,
+                                    double count)
+{
+    const double coulomb_slope = pressure_sum_gauge > 0.0 ? f->coulomb_pressure_coeff : 0.0;
+    const double coulomb = f->coulomb_preload + f->coulomb_pressure_coeff * fmax(pressure_sum_gauge, 0.0);
+    const double breakaway = f->breakaway_ratio * coulomb;
+    const double ratio = velocity / f->stribeck_velocity;
+    const double stribeck = exp(-ratio * ratio);
+    const double level = coulomb + (breakaway - coulomb) * stribeck;
+    const double level_slope = coulomb_slope * (1.0 + (f->breakaway_ratio - 1.0) * stribeck);
+    const int widened = breakaway / f->max_damping > f->smoothing_velocity;
+    const double smoothing = widened ? breakaway / f->max_damping : f->smoothing_velocity;
+    const double smoothing_slope = widened ? f->breakaway_ratio * coulomb_slope / f->max_damping : 0.0;
+    const double t = tanh(velocity / smoothing);
+    /* d tanh(v / s)/ds = -(1 - tanh^2) v / s^2 */
+    return -count * (level_slope * t - level * (1.0 - t * t) * velocity / (smoothing * smoothing) * smoothing_slope);
+}
+
 /* Kelvin-Voigt contact that may push but never pull: the damper acts only while the sum stays
  * repulsive, so the stop can only take energy out of the motion. The damping grows in over the
  * first tenth of a millimetre, so the force stays continuous when the rod leaves the stop. */

@@ -19,6 +19,9 @@ typedef struct {
 
 /* Friction force on the rod (opposing the velocity), for `count` cylinders in parallel. */
 double seal_friction(const friction_params *f, double velocity, double pressure_sum_gauge, double count);
+/* Its slope with respect to pressure_sum_gauge (0 up to and at 0, where the Coulomb level starts to grow). */
+double seal_friction_pressure_slope(const friction_params *f, double velocity, double pressure_sum_gauge,
+                                    double count);
 
 /* End stop at both ends of a stroke (the cylinder's end cushion): a spring-damper that only
  * pushes back out of the stop, damped at a ratio of critical for the mass the cylinder moves. */

@@ -253,6 +253,191 @@ static void evaluate(void *data, double time)
     m->potential = now.potential;
 }
 
+/* ---- partial derivatives ---------------------------------------------------------------------- */
+
+/* The Jacobian's rows (fmu_model.h): the state rates, then the outputs that are not states, as
+ * one vector of an instant's values with where each lives in the struct. */
+enum {
+    ROW_RATE = 0,
+    ROW_ACTUATOR = N_STATES,
+    ROW_ACTUATOR_RATE = ROW_ACTUATOR + EXC_NACT,
+    ROW_TIP = ROW_ACTUATOR_RATE + EXC_NACT,
+    ROW_SOIL_FORCE = ROW_TIP + 4,
+    ROW_SOIL_DEPTH = ROW_SOIL_FORCE + 3,
+    ROW_KINETIC,
+    ROW_POTENTIAL,
+    ROWS
+};
+
+static void row_values(const instant *in, double v[ROWS])
+{
+    int i;
+    for (i = 0; i < N_STATES; i++) {
+        v[ROW_RATE + i] = in->rate[i];
+    }
+    for (i = 0; i < EXC_NACT; i++) {
+        v[ROW_ACTUATOR + i] = in->actuator[i];
+        v[ROW_ACTUATOR_RATE + i] = in->actuator_rate[i];
+    }
+    for (i = 0; i < 4; i++) {
+        v[ROW_TIP + i] = in->tip[i];
+    }
+    for (i = 0; i < 3; i++) {
+        v[ROW_SOIL_FORCE + i] = in->soil.force[i];
+    }
+    v[ROW_SOIL_DEPTH] = in->soil.depth;
+    v[ROW_KINETIC] = in->kinetic;
+    v[ROW_POTENTIAL] = in->potential;
+}
+
+static size_t row_offset(int r)
+{
+    const size_t real = sizeof(double);
+    if (r < ROW_ACTUATOR) {
+        return offsetof(mechanics, dx) + (size_t)(r - ROW_RATE) * real;
+    }
+    if (r < ROW_ACTUATOR_RATE) {
+        return offsetof(mechanics, actuator) + (size_t)(r - ROW_ACTUATOR) * real;
+    }
+    if (r < ROW_TIP) {
+        return offsetof(mechanics, actuator_rate) + (size_t)(r - ROW_ACTUATOR_RATE) * real;
+    }
+    if (r < ROW_SOIL_FORCE) {
+        return offsetof(mechanics, tip) + (size_t)(r - ROW_TIP) * real;
+    }
+    if (r < ROW_SOIL_DEPTH) {
+        return offsetof(mechanics, soil_force) + (size_t)(r - ROW_SOIL_FORCE) * real;
+    }
+    return r == ROW_SOIL_DEPTH ? offsetof(mechanics, soil_depth)
+           : r == ROW_KINETIC  ? offsetof(mechanics, kinetic)
+                               : offsetof(mechanics, potential);
+}
+
+#define AT_X(i) (offsetof(mechanics, x) + (size_t)(i) * sizeof(double))
+#define AT_DX(i) (offsetof(mechanics, dx) + (size_t)(i) * sizeof(double))
+
+/* The partials (README.md, "Directional derivatives"). Exact: everything with respect to the
+ * inputs (the accelerations are linear in the forces and the torque, tau_j = (dL_c/dq_j) F_c,
+ * so d(qdd)/dF_c = M^-1 e_j dL_c/dq_j, and the chamber pressures act through the seal friction's
+ * Coulomb level), d(q')/d(qd) = I, nothing depends on the energy accounts, and the outputs that
+ * are kinematics: d(L_c)/dq_j, d(L_c')/d(qd_j), the tip position through its Jacobian, the
+ * kinetic energy's M qd and the potential energy's g(q). The rest (the accelerations, payload
+ * and power rates, cylinder velocities, tip pitch, soil and energies with respect to q, qd and
+ * the payload) are central difference quotients of the equations inside the FMU: deriving
+ * M(q), C(q, qd) and the soil's failure-plane search by hand is not worth it (measured accuracy:
+ * README.md). */
+static void partials(const void *data, double time, fmu_jacobian *jacobian)
+{
+    /* steps of the difference quotients: eps^(1/3) of the states' typical sizes (advance()'s) */
+    static const double scale[X_PAYLOAD + 1] = {1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1, 0.1, 0.1, 1000.0};
+    const double step = 1e-8;
+    const mechanics *m = data;
+    const double *q = m->x + X_Q, *qd = m->x + X_QD;
+    double x[N_STATES], plus[ROWS], minus[ROWS], centre[ROWS];
+    instant now, moved;
+    mech_terms terms;
+    int r, k, c, i;
+    (void)time;
+    if (equations(m, m->x, &now) ||
+        mech_equations(&m->body, fmax(m->x[X_PAYLOAD], 0.0), q, qd, &terms) != EXC_OK) {
+        return; /* no assembly here: every partial stays unprovided */
+    }
+    row_values(&now, centre);
+    for (r = 0; r < ROWS; r++) {
+        fmu_zero_partials_of(jacobian, row_offset(r)); /* then every column is written below */
+    }
+
+    /* the motion states and the payload: difference quotients */
+    for (k = X_Q; k <= X_PAYLOAD; k++) {
+        const double h = step * fmax(fabs(m->x[k]), scale[k]);
+        /* the payload enters as max(payload, 0): at an empty bucket the right-hand slope */
+        const int forward = k == X_PAYLOAD && m->x[k] < 2.0 * h;
+        int failed;
+        memcpy(x, m->x, sizeof x);
+        x[k] = m->x[k] + h;
+        failed = equations(m, x, &moved);
+        row_values(&moved, plus);
+        x[k] = m->x[k] + (forward ? 2.0 * h : -h);
+        failed |= equations(m, x, &moved);
+        row_values(&moved, minus);
+        for (r = 0; r < ROWS; r++) {
+            const double slope = forward ? (-3.0 * centre[r] + 4.0 * plus[r] - minus[r]) / (2.0 * h)
+                                         : (plus[r] - minus[r]) / (2.0 * h);
+            fmu_set_partial(jacobian, row_offset(r), AT_X(k), failed ? NAN : slope);
+        }
+    }
+
+    /* exact: the kinematic rows */
+    for (k = X_Q; k <= X_PAYLOAD; k++) {
+        for (i = 0; i < EXC_NQ; i++) {
+            fmu_set_partial(jacobian, AT_DX(X_Q + i), AT_X(k), k == X_QD + i ? 1.0 : 0.0);
+        }
+        for (c = 0; c < EXC_NACT; c++) {
+            const int j = cylinder_joint[c];
+            const double dlength = c == EXC_SWING ? 1.0 : terms.actuator_derivative[c];
+            fmu_set_partial(jacobian, row_offset(ROW_ACTUATOR + c), AT_X(k), k == X_Q + j ? dlength : 0.0);
+            if (k >= X_QD && k < X_PAYLOAD) {
+                fmu_set_partial(jacobian, row_offset(ROW_ACTUATOR_RATE + c), AT_X(k), k == X_QD + j ? dlength : 0.0);
+            }
+        }
+    }
+    {
+        const double c1 = cos(q[EXC_Q_THETA1]), s1 = sin(q[EXC_Q_THETA1]);
+        for (i = 0; i < EXC_NQ; i++) {
+            const double dr = i == EXC_Q_THETA1 ? 0.0 : terms.tip_jacobian[0][i];
+            const double dz = i == EXC_Q_THETA1 ? 0.0 : terms.tip_jacobian[1][i];
+            fmu_set_partial(jacobian, row_offset(ROW_TIP + 0), AT_X(X_Q + i),
+                            i == EXC_Q_THETA1 ? -s1 * terms.tip[0] : c1 * dr);
+            fmu_set_partial(jacobian, row_offset(ROW_TIP + 1), AT_X(X_Q + i),
+                            i == EXC_Q_THETA1 ? c1 * terms.tip[0] : s1 * dr);
+            fmu_set_partial(jacobian, row_offset(ROW_TIP + 2), AT_X(X_Q + i), dz);
+            fmu_set_partial(jacobian, row_offset(ROW_POTENTIAL), AT_X(X_Q + i), terms.gravity[i]);
+        }
+        for (i = 0; i < EXC_NQ; i++) { /* T = qd' M qd / 2 */
+            double momentum = 0.0;
+            for (k = 0; k < EXC_NQ; k++) {
+                momentum += terms.mass_matrix[i][k] * qd[k];
+            }
+            fmu_set_partial(jacobian, row_offset(ROW_KINETIC), AT_X(X_QD + i), momentum);
+        }
+    }
+
+    /* exact: the inputs. Each cylinder's force acts on its joint's acceleration through M^-1,
+     * and its chamber pressures through the seal friction it adds to that force. */
+    {
+        double unit[EXC_NQ], response[EXC_NQ];
+        for (c = 0; c < EXC_NACT; c++) {
+            const int j = cylinder_joint[c];
+            const double dlength = c == EXC_SWING ? 1.0 : terms.actuator_derivative[c];
+            const size_t force = c == EXC_SWING ? offsetof(mechanics, swing_torque)
+                                                : offsetof(mechanics, force) + (size_t)c * sizeof(double);
+            const double v = dlength * qd[j]; /* the actuator's rate */
+            double friction_slope = 0.0;
+            for (i = 0; i < EXC_NQ; i++) {
+                unit[i] = i == j ? 1.0 : 0.0;
+            }
+            solve_spd(terms.mass_matrix, unit, response); /* M is positive definite: equations() solved with it */
+            if (c != EXC_SWING) {
+                const double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure;
+                friction_slope = seal_friction_pressure_slope(&m->friction, v, pressures, (double)m->count[c]);
+            }
+            for (i = 0; i < EXC_NQ; i++) {
+                fmu_set_partial(jacobian, AT_DX(X_QD + i), force, response[i] * dlength);
+                if (c != EXC_SWING) {
+                    const double by_pressure = response[i] * dlength * friction_slope;
+                    fmu_set_partial(jacobian, AT_DX(X_QD + i), offsetof(mechanics, pressure_cap) + (size_t)c * sizeof(double), by_pressure);
+                    fmu_set_partial(jacobian, AT_DX(X_QD + i), offsetof(mechanics, pressure_rod) + (size_t)c * sizeof(double), by_pressure);
+                }
+            }
+            fmu_set_partial(jacobian, AT_DX(X_INPUT_WORK), force, v);
+            if (c != EXC_SWING) {
+                fmu_set_partial(jacobian, AT_DX(X_FRICTION), offsetof(mechanics, pressure_cap) + (size_t)c * sizeof(double), -friction_slope * v);
+                fmu_set_partial(jacobian, AT_DX(X_FRICTION), offsetof(mechanics, pressure_rod) + (size_t)c * sizeof(double), -friction_slope * v);
+            }
+        }
+    }
+}
+
 /* What the geometry has besides its parameters: the joint limits and the four-bar's assembly
  * branch, which are the machine's and not the model's to vary. */
 static void reset(void *data)
@@ -632,4 +817,5 @@ const fmu_model fmu_model_definition = {
     .initialize = initialize,
     .evaluate = evaluate,
     .advance = advance,
+    .partials = partials,
 };
