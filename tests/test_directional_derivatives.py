@@ -30,6 +30,13 @@ TANK = 1e5  # Pa, the machine's tank pressure (machine.toml), checked below wher
 RELATIVE = 1e-5
 
 
+def typical_changes(inst: Instance, lay: Layout) -> NDArray[np.float64]:
+    """Per known: its magnitude at the point, at least its nominal and 1."""
+    values = np.concatenate([states(inst.fmu, lay),
+                             inst.fmu.getReal([k.value_reference for k in lay.knowns[lay.state_count:]])])
+    return np.maximum(np.abs(values), [max(k.scale, 1.0) for k in lay.knowns])
+
+
 def disagreement(exact: NDArray[np.float64], quotient: NDArray[np.float64],
                  scale: NDArray[np.float64]) -> NDArray[np.float64]:
     """|exact - quotient| over the allowance, per entry: above 1 fails. scale: a typical change
@@ -42,9 +49,7 @@ def assert_agree(inst: Instance, lay: Layout, where: str) -> None:
     """Every column of the directional derivatives against the central quotients, or, where the
     point sits on a kink of the equations (a check valve at its cracking pressure, a chamber at
     tank pressure, an empty bucket), against the one-sided quotient of the side the model takes."""
-    values = np.concatenate([states(inst.fmu, lay),
-                             inst.fmu.getReal([k.value_reference for k in lay.knowns[lay.state_count:]])])
-    scale = np.maximum(np.abs(values), [max(k.scale, 1.0) for k in lay.knowns])
+    scale = typical_changes(inst, lay)
     exact = by_directional_derivatives(inst.fmu, lay)
     central = by_difference_quotients(inst.fmu, lay)
     ratio = np.minimum.reduce([disagreement(exact, by_difference_quotients(inst.fmu, lay, side=side), scale)
@@ -145,6 +150,11 @@ class Cycle:
 
 @pytest.fixture(scope="module")
 def cycle() -> Cycle:
+    return dig_cycle()
+
+
+def dig_cycle() -> Cycle:
+    """The dig cycle co-simulated as its scenario says (about a second)."""
     from cosim.master import resolve_parameters
     from cosim.planning import plan_scenario
     from cosim.run import simulate

@@ -805,7 +805,9 @@ static const fmu_variable variables[VR_COUNT] = {
 const fmu_model fmu_model_definition = {
     .identifier = "Mechanics",
     .description = "Multibody attachment of a telescopic excavator: swing, boom, arm, telescopic arm, bucket "
-                   "four-bar, seal friction, end stops and soil cutting (FEE/McKyes)",
+                   "four-bar, seal friction, end stops and soil cutting (FEE/McKyes); directional derivatives "
+                   "exact by the inputs, by central difference quotients inside the FMU for the states' effect "
+                   "on the accelerations (documentation: fmus/mechanics/README.md)",
     .version = "0.1.0",
     .variables = variables,
     .variable_count = VR_COUNT,
