@@ -33,7 +33,7 @@ from .project import shared_library
 
 ALGORITHM = "monolithic"
 FUNCTIONS = ("fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetReal", "fmi2SetReal", "fmi2GetDerivatives",
-             "fmi2CompletedIntegratorStep")  # by monolithic_function (monolithic.h)
+             "fmi2CompletedIntegratorStep", "fmi2GetDirectionalDerivative")  # by monolithic_function (monolithic.h)
 ABSOLUTE_TOLERANCE_PER_NOMINAL = 1.0  # atol_i = rtol * nominal_i: the error control relative to each state's scale
 MAX_EVENT_ITERATIONS = 100
 
@@ -41,6 +41,7 @@ MAX_EVENT_ITERATIONS = 100
 class _Stage(ctypes.Structure):
     _fields_ = [("component", ctypes.c_void_p), ("set_time", ctypes.c_void_p), ("set_states", ctypes.c_void_p),
                 ("get_derivatives", ctypes.c_void_p), ("completed_step", ctypes.c_void_p),
+                ("directional", ctypes.c_void_p), ("state_refs", ctypes.c_void_p), ("derivative_refs", ctypes.c_void_p),
                 ("first_state", ctypes.c_size_t), ("state_count", ctypes.c_size_t),
                 ("first_link", ctypes.c_size_t), ("link_count", ctypes.c_size_t)]
 
@@ -70,9 +71,10 @@ def _library() -> ctypes.CDLL:
     library.monolithic_set_point.argtypes = [pointer, ctypes.c_double, pointer]
     library.monolithic_rates.argtypes = [pointer, ctypes.c_double, pointer, pointer]
     library.monolithic_jacobian.argtypes = [pointer, ctypes.c_double, pointer, pointer, pointer, pointer, pointer]
+    library.monolithic_jacobian_exact.argtypes = [pointer, ctypes.c_double, pointer, pointer, pointer]
     library.monolithic_completed_step.argtypes = [pointer, ctypes.c_double, pointer, pointer, pointer]
     for function in (library.monolithic_set_point, library.monolithic_rates, library.monolithic_jacobian,
-                     library.monolithic_completed_step):
+                     library.monolithic_jacobian_exact, library.monolithic_completed_step):
         function.restype = ctypes.c_int
     return library
 
@@ -194,6 +196,7 @@ class Monolithic(CoSimulation):
                 columns[f"{name}.{variable}"] = table[:row, offset + i]
             offset += len(names)
         integrator = {"rhs_evaluations": system.evaluations(), "jacobian_evaluations": system.jacobians,
+                      "jacobian": "directional derivatives" if system.exact_jacobian else "difference quotients",
                       "steps": solver_steps,
                       "restarts": restarts, "states": system.state_count,
                       "rhs_us_per_evaluation": 1e6 * system.rhs_seconds / max(system.rhs_calls, 1),
@@ -233,6 +236,16 @@ class _CoupledODE:
         inner = [(i, link) for i, instance in enumerate(coupled) for link in links[instance.name]
                  if link.source.name in names]
         self._inner = [link for _, link in inner]
+        # the Jacobian from the FMUs' directional derivatives when every one provides them, else
+        # by difference quotients of the whole right-hand side
+        self.exact_jacobian = all(instance.description.modelExchange.providesDirectionalDerivative
+                                  for instance in coupled)
+        self._refs = []  # (states, derivatives) value references per stage, kept alive for C
+        for instance in coupled:
+            derivatives = instance.description.derivatives
+            self._refs.append(((ctypes.c_uint * len(derivatives))(*(d.variable.derivative.valueReference
+                                                                    for d in derivatives)),
+                               (ctypes.c_uint * len(derivatives))(*(d.variable.valueReference for d in derivatives))))
         self._stages = (_Stage * len(coupled))()
         self._links = (_Link * max(len(inner), 1))()
         self._values = np.zeros(max(sum(len(link.values) for link in self._inner), 1))
@@ -240,10 +253,13 @@ class _CoupledODE:
         for s, instance in enumerate(coupled):
             mine = [link for i, link in inner if i == s]
             dll = instance.dll
+            state_refs, derivative_refs = self._refs[s]
             self._stages[s] = _Stage(instance.component, _address(dll, "fmi2SetTime"),
                                      _address(dll, "fmi2SetContinuousStates"), _address(dll, "fmi2GetDerivatives"),
-                                     _address(dll, "fmi2CompletedIntegratorStep"), int(self._first[s]), counts[s],
-                                     index, len(mine))
+                                     _address(dll, "fmi2CompletedIntegratorStep"),
+                                     _address(dll, "fmi2GetDirectionalDerivative") if self.exact_jacobian else None,
+                                     ctypes.addressof(state_refs), ctypes.addressof(derivative_refs),
+                                     int(self._first[s]), counts[s], index, len(mine))
             for link in mine:
                 self._links[index] = _Link(link.source.component, _address(link.source.dll, "fmi2GetReal"),
                                            ctypes.addressof(link.source_refs), link.target.component,
@@ -257,10 +273,12 @@ class _CoupledODE:
         library = _library()
         self._set_point, self._rates = library.monolithic_set_point, library.monolithic_rates
         self._jacobian, self._completed = library.monolithic_jacobian, library.monolithic_completed_step
+        self._jacobian_exact = library.monolithic_jacobian_exact
         self.nominals = np.concatenate([self._read(instance, "get_nominals", count)
                                         for instance, count in zip(coupled, counts)])
         self._jacobian_buffer = np.zeros((self.state_count, self.state_count))
-        self._work = np.zeros(2 * self.state_count)
+        widest = max([(counts[i] + 1) * len(link.source_refs) for i, link in inner], default=0)
+        self._work = np.zeros(max(2 * self.state_count, widest))
         # the solver's vectors pass through buffers of fixed addresses (an address per call costs more)
         self._y, self._ydot = np.zeros(self.state_count), np.zeros(self.state_count)
         self._y_address, self._ydot_address = _data(self._y), _data(self._ydot)
@@ -300,9 +318,13 @@ class _CoupledODE:
             return 0
         self._restarted = False
         self._y[:] = y
-        self._ydot[:] = fy
-        status = self._jacobian(self._address, tau, self._y_address, self._ydot_address, self._nominals_address,
-                                self._jacobian_address, self._work_address)
+        if self.exact_jacobian:
+            status = self._jacobian_exact(self._address, tau, self._y_address, self._jacobian_address,
+                                          self._work_address)
+        else:
+            self._ydot[:] = fy
+            status = self._jacobian(self._address, tau, self._y_address, self._ydot_address,
+                                    self._nominals_address, self._jacobian_address, self._work_address)
         self.jacobians += 1
         jacobian[:, :] = self._jacobian_buffer
         return self._solver_status(status)

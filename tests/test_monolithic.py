@@ -126,3 +126,33 @@ def test_excavator_run_reference(tmp_path):
     with pytest.raises(ValueError, match="is the reference itself"):
         run_scenario(monolithic, tmp_path / "refused", [], ROOT, progress=False, reference=True)
     assert not (tmp_path / "refused").exists()
+
+
+def test_the_jacobian_from_directional_derivatives_couples_the_fmus(system, short_leveling, scenario):
+    """The reference's Jacobian from the FMUs' directional derivatives, at the start: its coupling
+    blocks (the hydraulics' rates by the mechanics' states through the lengths and velocities it is
+    given, the mechanics' by the hydraulics' through the forces and port pressures) agree with
+    forward difference quotients of the whole right-hand side (their own truncation error: 4e-5 of
+    a row's largest entry). Each FMU's own partials: tests/test_directional_derivatives.py."""
+    from cosim.monolithic import _CoupledODE
+
+    simulation = Monolithic(system, short_leveling, Settings(algorithm="monolithic"),
+                            {**scenario.parameters, **NO_SOIL})
+    try:
+        ode = _CoupledODE([simulation.instances[n] for n in system.coupled], simulation._links)
+        assert ode.exact_jacobian
+        y = ode.enter_continuous_time(0.0)
+        ode.segment(0.0, 5e-3)
+        n, rates = len(y), np.zeros(len(y))
+        ode.rates(0.0, y, rates)
+        exact, quotients = np.zeros((n, n)), np.zeros((n, n))
+        ode.jacobian(0.0, y, rates, exact)
+        ode.exact_jacobian = False
+        ode.jacobian(0.0, y, rates, quotients)
+    finally:
+        simulation.free()
+    hydraulic = len(simulation.system.component("hydraulics").description.derivatives)
+    for rows, columns in ((slice(0, hydraulic), slice(hydraulic, n)), (slice(hydraulic, n), slice(0, hydraulic))):
+        scale = np.max(np.abs(quotients[rows, columns]), axis=1, keepdims=True)
+        assert np.max(scale) > 0.0
+        assert np.max(np.abs(exact[rows, columns] - quotients[rows, columns]) / np.maximum(scale, 1e-300)) < 2e-4

@@ -96,6 +96,77 @@ int monolithic_jacobian(monolithic_system *system, double tau, const double *y, 
     return 0;
 }
 
+/* One column of a stage's partials: d(unknowns)/d(known) into column[]. */
+static int partial(monolithic_system *system, size_t s, double t, const fmi2ValueReference *unknowns, size_t count,
+                   fmi2ValueReference known, double *column)
+{
+    const monolithic_stage *stage = &system->stages[s];
+    const double seed = 1.0;
+    int status = (int)stage->directional(stage->component, unknowns, count, &known, 1, &seed, column);
+    return status > fmi2Warning ? fail(system, t, status, MONOLITHIC_DIRECTIONAL_DERIVATIVE, s, 0) : 0;
+}
+
+int monolithic_jacobian_exact(monolithic_system *system, double tau, const double *y, double *jacobian, double *work)
+{
+    const size_t n = system->state_count;
+    const double t = system->segment_start + tau * system->segment_length, scale = system->segment_length;
+    int status = monolithic_set_point(system, tau, y);
+    if (status) {
+        return status;
+    }
+    for (size_t i = 0; i < n * n; ++i) {
+        jacobian[i] = 0.0;
+    }
+    for (size_t s = 0; s < system->stage_count; ++s) {
+        const monolithic_stage *target = &system->stages[s];
+        const size_t rows = target->state_count, top = target->first_state;
+        /* the stage's own block, one state's column at a time */
+        for (size_t j = 0; j < rows; ++j) {
+            double *column = work;
+            status = partial(system, s, t, target->derivative_refs, rows, target->state_refs[j], column);
+            if (status) {
+                return status;
+            }
+            for (size_t i = 0; i < rows; ++i) {
+                jacobian[(top + i) * n + top + j] = scale * column[i];
+            }
+        }
+        /* each input link: (target's derivatives by its inputs) x (source's outputs by its states) */
+        for (size_t l = target->first_link; l < target->first_link + target->link_count; ++l) {
+            const monolithic_link *link = &system->links[l];
+            size_t r = 0;
+            while (r < system->stage_count && system->stages[r].component != link->source) {
+                ++r;
+            }
+            if (r == system->stage_count) {
+                continue; /* from a component outside the ODE (held between samples): no column */
+            }
+            const monolithic_stage *source = &system->stages[r];
+            double *by_input = work, *output_column = work + rows * link->count; /* rows x count, count */
+            for (size_t k = 0; k < link->count; ++k) {
+                status = partial(system, s, t, target->derivative_refs, rows, link->target_refs[k], by_input + k * rows);
+                if (status) {
+                    return status;
+                }
+            }
+            for (size_t j = 0; j < source->state_count; ++j) {
+                status = partial(system, r, t, link->source_refs, link->count, source->state_refs[j], output_column);
+                if (status) {
+                    return status;
+                }
+                for (size_t i = 0; i < rows; ++i) {
+                    double sum = 0.0;
+                    for (size_t k = 0; k < link->count; ++k) {
+                        sum += by_input[k * rows + i] * output_column[k];
+                    }
+                    jacobian[(top + i) * n + source->first_state + j] += scale * sum;
+                }
+            }
+        }
+    }
+    return 0;
+}
+
 int monolithic_completed_step(monolithic_system *system, double tau, const double *y, int *enter_event,
                               int *terminate)
 {

@@ -28,6 +28,8 @@ typedef struct {
     fmi2SetContinuousStatesTYPE *set_states;
     fmi2GetDerivativesTYPE *get_derivatives;
     fmi2CompletedIntegratorStepTYPE *completed_step;
+    fmi2GetDirectionalDerivativeTYPE *directional; /* NULL: the FMU does not provide them */
+    const fmi2ValueReference *state_refs, *derivative_refs; /* state_count each, in state-vector order */
     size_t first_state, state_count;
     size_t first_link, link_count; /* links[first_link .. first_link + link_count - 1] */
 } monolithic_stage;
@@ -49,7 +51,8 @@ typedef enum {
     MONOLITHIC_GET_REAL = 2,
     MONOLITHIC_SET_REAL = 3,
     MONOLITHIC_GET_DERIVATIVES = 4,
-    MONOLITHIC_COMPLETED_STEP = 5
+    MONOLITHIC_COMPLETED_STEP = 5,
+    MONOLITHIC_DIRECTIONAL_DERIVATIVE = 6
 } monolithic_function;
 
 /* The first call that returned worse than fmi2Warning. */
@@ -85,6 +88,14 @@ MONOLITHIC_API int monolithic_rates(monolithic_system *system, double tau, const
  * rates at (tau, y); work: 2 state_count values. Returns 0 or the failed call's status. */
 MONOLITHIC_API int monolithic_jacobian(monolithic_system *system, double tau, const double *y, const double *rates,
                                        const double *scale, double *jacobian, double *work);
+
+/* The same Jacobian from the FMUs' directional derivatives (every stage's directional != NULL),
+ * exact where the FMUs' partials are: each stage's block d(x_s')/d(x_s) from its derivatives by
+ * its states, and each link's coupling block d(x_s')/d(u) d(y)/d(x_r) of the target s's
+ * derivatives by its inputs u times the source r's outputs y by its states. work: at least
+ * max over links of (target state_count + 1) * count values. Returns 0 or the failed call's status. */
+MONOLITHIC_API int monolithic_jacobian_exact(monolithic_system *system, double tau, const double *y, double *jacobian,
+                                             double *work);
 
 /* After an accepted solver step to (tau, y): every FMU set there and told
  * (fmi2CompletedIntegratorStep); *enter_event / *terminate: whether any of them asks for it. */
