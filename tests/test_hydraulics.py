@@ -11,6 +11,7 @@ import tomllib
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
+from scipy.optimize import brentq
 from fmpy.validation import validate_fmu
 
 from fmu_helpers import ROOT, Instance, Memory, fails, fmu_path, model_description
@@ -109,6 +110,7 @@ def test_parameters_default_to_the_machine_file(machine, p):
         "tank.pressure": h["tank_pressure_bar"] * BAR,
         "oil.density": h["oil_density"],
         "oil.bulk_modulus": h["bulk_modulus"],
+        "oil.air_fraction": h["air_fraction"],
         "pump.max_flow": h["pump_max_flow_Lmin"] / 60000.0,
         "pump.relief_pressure": h["relief_pressure_bar"] * BAR,
         "pump.ls_margin": h["ls_margin_bar"] * BAR,
@@ -373,6 +375,45 @@ def test_energy_drawn_is_the_integral_of_pump_power_and_covers_work_and_losses()
     p = {v.name: float(v.start) for v in model_description("Hydraulics").modelVariables if v.causality == "parameter"}
     stored = [compression_energy(p, run, k) for k in (0, -1)]
     assert drawn - work - losses == pytest.approx(stored[1] - stored[0], abs=0.01 * drawn)
+
+
+def expanded_chamber_pressure(volume_ratio: float, start: float, beta: float, air_at_tank: float) -> float:
+    """Pressure of a closed volume of oil with free air after its volume grew by volume_ratio, from
+    `start`. Per volume of oil the air takes a / p (Boyle, isothermal; a = air fraction x tank
+    pressure), so the mixture's compressibility is -dV/(V dp) = (1/beta + a/p^2) / (1 + a/p),
+    which integrates in closed form: ln(V / V0) = G(p0) - G(p), G(p) = p/beta + ln(p / (p + a))
+    - (a / beta) ln(p + a)."""
+    def g(p: float) -> float:
+        return p / beta + math.log(p / (p + air_at_tank)) - air_at_tank / beta * math.log(p + air_at_tank)
+
+    target = g(start) - math.log(volume_ratio)
+    return brentq(lambda p: g(p) - target, 1e-9 * start, start, xtol=1e-12 * start, rtol=1e-13)
+
+
+@pytest.mark.parametrize("air_fraction", [1e-3, 1e-2])
+def test_closed_chamber_expanded_at_constant_rate_follows_the_air_oil_mixture(p, air_fraction):
+    """Arm valve shut, no leakage and no make-up valve, the cap side (from 50 bar) pulled open at
+    5 cm/s: its pressure follows the closed-form expansion of oil with free air, 1 % (through the
+    stiff oil down to a few bar, then the soft air below 1 bar), and stays positive below a tenth
+    of a bar."""
+    c, speed, start = "arm", 0.05, 50 * BAR
+    fmu = cs(**{"oil.air_fraction": air_fraction, f"{c}.leakage": 0.0, "valves.anti_cavitation_area": 0.0,
+                f"{c}.pA": start})
+    length = p[f"{c}.min_length"] + 0.2 * p[f"{c}.stroke"]
+    v0 = cap_volume(p, c, length)
+    air_at_tank = air_fraction * p["tank.pressure"]
+    measured, expected = [], []
+    for k in range(1000):
+        fmu.set_named({f"{c}.length": length, f"{c}.velocity": speed})
+        fmu.fmu.doStep(k * DT, DT)
+        length += speed * DT
+        measured.append(fmu.get(f"{c}.pA")[0])
+        expected.append(expanded_chamber_pressure(cap_volume(p, c, length) / v0, start, p["oil.bulk_modulus"],
+                                                  air_at_tank))
+    measured, expected = np.array(measured), np.array(expected)
+    assert expected[-1] < 0.1 * BAR and np.any((expected > 2 * BAR) & (expected < 40 * BAR))
+    np.testing.assert_allclose(measured, expected, rtol=0.01)
+    assert np.all(measured > 0.0)
 
 
 def test_pulled_cylinder_cavitates_no_lower_than_vapour_and_the_port_relief_holds_the_other_side(p):

@@ -91,22 +91,33 @@ static double ls_pickup(double spool, double overlap)
 }
 
 /* Pressure build-up in a volume (Merritt, Hydraulic Control Systems, eq. 3-5):
- *     dp/dt = beta / V * Q_net.
- * Anti-cavitation, second line of defence: below tank pressure a chamber being emptied releases
- * gas and vapour, so its stiffness falls with the absolute pressure (beta p / p_tank) and the
- * pressure approaches the vapour level (taken as 0: oil's is a few hundred Pa) without crossing
- * it. Returns the compliance factor phi in dp/dt = beta / V * phi * Q_net and d(phi)/dp. */
-static double cavitation_factor(double pressure, double net_flow, double tank, double *slope)
+ *     dp/dt = beta_e(p) / V * Q_net,
+ * with the effective bulk modulus of oil carrying free (entrained) air, as fluid-power tools model
+ * cavitation (Merritt, sec. 2.3: 1/beta_e = (V_oil/V) / beta + (V_air/V) / p for isothermal air).
+ * Per volume of oil the air takes R p0 / p (Boyle; R: the air's volume fraction at the tank
+ * pressure p0, where the oil is vented), so with a = R p0
+ *     beta_e(p) = (1 + a/p) / (1/beta + a/p^2) = (p^2 + a p) / (p^2 / beta + a).
+ * Above a few bar beta_e is the oil's beta (R = 0.1 %: 99.6 % of it at 50 bar); near the tank
+ * pressure the air makes the chamber soft (beta_e ~ p^2 / a: 9e7 Pa at 1 bar, 1/11 of the oil's),
+ * and below a it falls as p, so a chamber being emptied approaches zero absolute pressure without
+ * crossing it while its air expands into the cavity; the make-up valves refill it from the tank.
+ * With a constant bulk modulus instead (the oil's beta down to zero, a chamber below tank pressure
+ * made soft only by a factor p / p_tank), a chamber that the load pulls open falls from tens of bar
+ * to 1 bar within milliseconds and rebounds as stiffly: the dig cycle's dump rang at 10 Hz between
+ * 1 and 90 bar on the bucket's rod side, and the dump's tip path at a 0.5 ms macro step lay 27 mm
+ * from the 1 ms run's (0.65 mm with the air; studies/sensitivity.py).
+ * Below 1/1000 of a (where only the round-off of an implicit step can bring a pressure) beta_e is
+ * held at its value there, so that a pressure that overshot zero still rises with its inflow.
+ * Returns beta_e and d(beta_e)/dp. */
+static double effective_bulk_modulus(double pressure, double beta, double air_at_tank, double *slope)
 {
-    *slope = 0.0;
-    if (net_flow >= 0.0 || pressure >= tank) {
-        return 1.0;
-    }
-    if (pressure <= 0.0) {
-        return 0.0;
-    }
-    *slope = 1.0 / tank;
-    return pressure / tank;
+    const double floor = 1e-3 * air_at_tank;
+    const double p = pressure > floor ? pressure : floor;
+    const double numerator = p * p + air_at_tank * p, denominator = p * p / beta + air_at_tank;
+    *slope = pressure > floor ? ((2.0 * p + air_at_tank) * denominator - numerator * 2.0 * p / beta)
+                                    / (denominator * denominator)
+                              : 0.0;
+    return numerator / denominator;
 }
 
 #define AREA(diameter) (0.25 * 3.14159265358979323846 * (diameter) * (diameter))
@@ -139,6 +150,7 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
     const double root_2_over_rho = sqrt(2.0 / p->density);
     const double relief_gradient = p->pump_max_flow / p->relief_override;
     const double omega = p->spool_frequency;
+    const double air_at_tank = p->air_fraction * tank; /* a = R p0 */
     double ls = tank, ls_weight = 0.0, throttling = 0.0;
     double root, root_slope, metering_slope_sum = 0.0, delivered = 0.0;
     int lead = -1; /* the chamber whose pressure is the LS signal (-1: none above tank) */
@@ -328,17 +340,16 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         }
     }
 
-    /* Pressure build-up in every volume (Merritt), with the cavitation limit. */
+    /* Pressure build-up in every volume (Merritt), with the oil's effective bulk modulus. */
     for (i = 0; i < VOLUMES; i++) {
-        double phi_slope;
-        const double stiffness = p->bulk_modulus / volume[i];
-        const double phi = cavitation_factor(x[i], flow[i], tank, &phi_slope);
-        dxdt[i] = stiffness * phi * flow[i];
+        double beta_slope;
+        const double beta = effective_bulk_modulus(x[i], p->bulk_modulus, air_at_tank, &beta_slope);
+        dxdt[i] = beta / volume[i] * flow[i];
         if (want_slopes) {
             for (k = 0; k < STIFF_STATE_COUNT; k++) {
-                (*jacobian)[i][k] = stiffness * phi * slope[i][k];
+                (*jacobian)[i][k] = beta / volume[i] * slope[i][k];
             }
-            (*jacobian)[i][i] += stiffness * phi_slope * flow[i];
+            (*jacobian)[i][i] += beta_slope / volume[i] * flow[i];
         }
     }
 #undef SLOPE

@@ -42,6 +42,7 @@ typedef struct {
 typedef struct {
     /* oil and tank */
     double tank_pressure, density, bulk_modulus;
+    double air_fraction; /* free air per volume of oil at the tank pressure */
     /* pump */
     double pump_max_flow, relief_pressure, ls_margin, pump_time_constant, pump_line_volume;
     double pump_leakage; /* m^3/(s Pa): internal, to the case */

@@ -351,7 +351,9 @@ enum {
 /* The initial loads come last, so that the others keep their references. */
 #define VR_INITIAL_TORQUE VR_CYLINDER(CYLINDER_COUNT, 0)
 #define VR_INITIAL_FORCE(c) (VR_INITIAL_TORQUE + 1 + (c))
-#define VARIABLE_COUNT VR_INITIAL_FORCE(CYLINDER_COUNT)
+/* Parameters added later come after them, for the same reason. */
+#define VR_AIR_FRACTION VR_INITIAL_FORCE(CYLINDER_COUNT)
+#define VARIABLE_COUNT (VR_AIR_FRACTION + 1)
 
 /* The states the outputs are computed from (they depend on no input: no direct feedthrough). */
 #define PORT_PRESSURES(s) VR_SECTION(s, SECTION_PA), VR_SECTION(s, SECTION_PB)
@@ -592,6 +594,10 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_INITIAL_FORCE(1)] = INITIAL_LOAD("initial.arm.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[1]),
     [VR_INITIAL_FORCE(2)] = INITIAL_LOAD("initial.tele.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[2]),
     [VR_INITIAL_FORCE(3)] = INITIAL_LOAD("initial.bucket.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[3]),
+    [VR_AIR_FRACTION] = PARAMETER("oil.air_fraction",
+                                  "free (entrained) air per volume of oil at tank pressure: the effective bulk "
+                                  "modulus (1 + a/p) / (1/beta + a/p^2), a = air_fraction * tank.pressure",
+                                  "1", EXC_MACHINE_HYDRAULICS_AIR_FRACTION, FMU_BETWEEN(1e-6, 0.2), air_fraction),
 };
 
 const fmu_model fmu_model_definition = {
@@ -601,7 +607,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(hydraulics),
-    .data_version = 2,
+    .data_version = 3,
     .default_experiment = {.start_time = 0.0, .stop_time = 35.0, .tolerance = 1e-4,
                            .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
     .validate = validate,
