@@ -3,30 +3,26 @@ against central difference quotients through the FMI API, side by side in one ru
 
     .venv/bin/python bench/directional_derivatives.py [--repeats 5]
 
-At the middle of each of the dig cycle's seven phases (the cycle co-simulated first, as
-tests/test_directional_derivatives.py does), times a full Jacobian (derivatives and Real outputs
-by states and continuous Real inputs) both ways through FMPy's FMU2Model, the values made stale
-before each so that the FMU computes afresh, and prints the medians and their ratio. It also
-prints how far each FMU's partials (the Mechanics' partly difference quotients inside the FMU) are
-from a fourth-order (Richardson) quotient where the equations are smooth at the point, per entry
-|error| over the row's largest entry per typical change of the knowns (the tests' units), and
-the cost of one call with the FMU filling its matrix and from the filled one.
+At the middle of each of the dig cycle's seven phases (the cycle co-simulated first and the FMUs
+put at its states by cosim.fmu_points, as tests/test_directional_derivatives.py does), times a
+full Jacobian (derivatives and Real outputs by states and continuous Real inputs) both ways
+through FMPy's FMU2Model, the values made stale before each so that the FMU computes afresh,
+and prints the medians and their ratio. It also prints how far each FMU's partials (the
+Mechanics' partly difference quotients inside the FMU) are from a fourth-order (Richardson)
+quotient where the equations are smooth at the point, per entry |error| over the row's largest
+entry per typical change of the knowns (the tests' units), and the cost of one call with the
+FMU filling its matrix and from the filled one.
 """
 from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-
-from cosim.fmu_jacobian import by_difference_quotients, by_directional_derivatives, layout  # noqa: E402
-from test_directional_derivatives import (PHASE_MIDDLES, dig_cycle, hydraulic_state, instance,  # noqa: E402
-                                          mechanical_state, put, typical_changes)
+from cosim.fmu_jacobian import by_difference_quotients, by_directional_derivatives
+from cosim.fmu_points import PHASE_MIDDLES, PointInstance, dig_cycle, hydraulic_state, mechanical_state
 
 
 def relative_error(J: np.ndarray, reference: np.ndarray, scale: np.ndarray) -> np.ndarray:
@@ -43,37 +39,36 @@ def main() -> None:
           f" {'largest error vs 4th-order DQ':>30s}")
     for name, component, extra in (("Hydraulics", "hydraulics", hydraulic_state),
                                    ("Mechanics", "mechanics", mechanical_state)):
-        inst = instance(name, cycle)
-        lay = layout(inst.md)
-        by_dd, by_dq, errors, first, later = [], [], [], [], []
-        for t in PHASE_MIDDLES:
-            state = extra(cycle, t)
-            for _ in range(args.repeats):
-                put(inst, lay, cycle, component, t, state)  # stale: the FMU fills its matrix afresh
-                start = time.perf_counter()
-                J = by_directional_derivatives(inst.fmu, lay)
-                by_dd.append(time.perf_counter() - start)
-                put(inst, lay, cycle, component, t, state)
-                start = time.perf_counter()
-                by_difference_quotients(inst.fmu, lay)
-                by_dq.append(time.perf_counter() - start)
-                put(inst, lay, cycle, component, t, state)
-                refs = list(lay.unknown_references)
-                start = time.perf_counter()
-                inst.fmu.getDirectionalDerivative(refs, [lay.knowns[0].value_reference], [1.0])
-                middle = time.perf_counter()
-                inst.fmu.getDirectionalDerivative(refs, [lay.knowns[1].value_reference], [1.0])
-                first.append(middle - start)
-                later.append(time.perf_counter() - middle)
-            # the accuracy where the equations are smooth at the point (both one-sided quotients agree)
-            scale = typical_changes(inst, lay)
-            forward = by_difference_quotients(inst.fmu, lay, relative_step=2e-5, side="forward")
-            backward = by_difference_quotients(inst.fmu, lay, relative_step=2e-5, side="backward")
-            smooth = relative_error(forward, backward, scale) < 1e-5
-            coarse = by_difference_quotients(inst.fmu, lay, relative_step=2e-5)
-            fine = by_difference_quotients(inst.fmu, lay, relative_step=1e-5)
-            errors.append(relative_error(J, (4 * fine - coarse) / 3, scale)[smooth])
-        inst.free()
+        with PointInstance(cycle, component) as inst:
+            lay = inst.layout
+            by_dd, by_dq, errors, first, later = [], [], [], [], []
+            for t in PHASE_MIDDLES:
+                state = extra(cycle, t)
+                for _ in range(args.repeats):
+                    inst.put_at(t, state)  # stale: the FMU fills its matrix afresh
+                    start = time.perf_counter()
+                    J = by_directional_derivatives(inst.fmu, lay)
+                    by_dd.append(time.perf_counter() - start)
+                    inst.put_at(t, state)
+                    start = time.perf_counter()
+                    by_difference_quotients(inst.fmu, lay)
+                    by_dq.append(time.perf_counter() - start)
+                    inst.put_at(t, state)
+                    refs = list(lay.unknown_references)
+                    start = time.perf_counter()
+                    inst.fmu.getDirectionalDerivative(refs, [lay.knowns[0].value_reference], [1.0])
+                    middle = time.perf_counter()
+                    inst.fmu.getDirectionalDerivative(refs, [lay.knowns[1].value_reference], [1.0])
+                    first.append(middle - start)
+                    later.append(time.perf_counter() - middle)
+                # the accuracy where the equations are smooth at the point (both one-sided quotients agree)
+                scale = inst.typical_changes()
+                forward = by_difference_quotients(inst.fmu, lay, relative_step=2e-5, side="forward")
+                backward = by_difference_quotients(inst.fmu, lay, relative_step=2e-5, side="backward")
+                smooth = relative_error(forward, backward, scale) < 1e-5
+                coarse = by_difference_quotients(inst.fmu, lay, relative_step=2e-5)
+                fine = by_difference_quotients(inst.fmu, lay, relative_step=1e-5)
+                errors.append(relative_error(J, (4 * fine - coarse) / 3, scale)[smooth])
         dd, dq = statistics.median(by_dd), statistics.median(by_dq)
         error = np.concatenate(errors)
         print(f"{name:12s} {lay.shape[0]:>7d} x {lay.shape[1]:<5d} {1e3 * dd:16.3f} {1e3 * dq:25.3f} {dq / dd:6.1f}"

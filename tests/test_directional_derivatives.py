@@ -10,17 +10,14 @@ leaves the partials behind fails here.
 """
 from __future__ import annotations
 
-import dataclasses
-from pathlib import Path
-
 import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from cosim.fmu_jacobian import Layout, by_difference_quotients, by_directional_derivatives, layout, set_states, states
-from fmu_helpers import ROOT, Instance, Memory, fails, model_description
+from cosim.fmu_jacobian import by_difference_quotients, by_directional_derivatives
+from cosim.fmu_points import PHASE_MIDDLES, PointInstance, Run, dig_cycle, hydraulic_state, mechanical_state
+from fmu_helpers import Instance, Memory, fails, model_description
 
-DIG_CYCLE = ROOT / "scenarios" / "dig_cycle.toml"
 TANK = 1e5  # Pa, the machine's tank pressure (machine.toml), checked below where it matters
 
 # A partial is right when it agrees with the difference quotient to RELATIVE of itself, or to
@@ -28,13 +25,6 @@ TANK = 1e5  # Pa, the machine's tank pressure (machine.toml), checked below wher
 # (a wrong term is of the size of the terms it sits among; the quotients' own error measured
 # here is below 1e-8 of that).
 RELATIVE = 1e-5
-
-
-def typical_changes(inst: Instance, lay: Layout) -> NDArray[np.float64]:
-    """Per known: its magnitude at the point, at least its nominal and 1."""
-    values = np.concatenate([states(inst.fmu, lay),
-                             inst.fmu.getReal([k.value_reference for k in lay.knowns[lay.state_count:]])])
-    return np.maximum(np.abs(values), [max(k.scale, 1.0) for k in lay.knowns])
 
 
 def disagreement(exact: NDArray[np.float64], quotient: NDArray[np.float64],
@@ -45,11 +35,12 @@ def disagreement(exact: NDArray[np.float64], quotient: NDArray[np.float64],
     return np.abs(exact - quotient) / (RELATIVE * (np.abs(quotient) + row_scale) + 1e-300)
 
 
-def assert_agree(inst: Instance, lay: Layout, where: str) -> None:
+def assert_agree(inst: PointInstance, where: str) -> None:
     """Every column of the directional derivatives against the central quotients, or, where the
     point sits on a kink of the equations (a check valve at its cracking pressure, a chamber at
     tank pressure, an empty bucket), against the one-sided quotient of the side the model takes."""
-    scale = typical_changes(inst, lay)
+    lay = inst.layout
+    scale = inst.typical_changes()
     exact = by_directional_derivatives(inst.fmu, lay)
     central = by_difference_quotients(inst.fmu, lay)
     ratio = np.minimum.reduce([disagreement(exact, by_difference_quotients(inst.fmu, lay, side=side), scale)
@@ -140,117 +131,41 @@ def test_not_before_initialization_and_no_memory_in_the_call():
 
 # ---- the machine's FMUs at states of the dig cycle ---------------------------------------------------------
 
-@dataclasses.dataclass(frozen=True)
-class Cycle:
-    time: NDArray[np.float64]
-    columns: dict[str, NDArray[np.float64]]
-    parameters: dict[str, dict[str, float]]  # per component, as the run set them
-    sources: dict[tuple[str, str], str]  # (component, input) -> the timeseries column that feeds it
-
-
 @pytest.fixture(scope="module")
-def cycle() -> Cycle:
+def cycle() -> Run:
     return dig_cycle()
-
-
-def dig_cycle() -> Cycle:
-    """The dig cycle co-simulated as its scenario says (about a second)."""
-    from cosim.master import resolve_parameters
-    from cosim.planning import plan_scenario
-    from cosim.run import simulate
-    from cosim.scenario import load_scenario
-    from cosim.system import load_system
-
-    system = load_system()
-    scenario = load_scenario(DIG_CYCLE)
-    result = simulate(scenario, plan_scenario(scenario), system, scenario.parameters)
-    sources = {(c.end_component, c.end_variable): f"{c.start_component}.{c.start_variable}"
-               for c in system.connections if not c.at_initialization}
-    return Cycle(result.time, result.columns, resolve_parameters(system, scenario.parameters), sources)
-
-
-def instance(name: str, cycle: Cycle) -> Instance:
-    """The FMU in Continuous-Time Mode with the dig cycle's parameters."""
-    inst = Instance(name, kind="ME")
-    inst.fmu.setupExperiment(startTime=0.0)
-    parameters = cycle.parameters.get(name.lower(), {})
-    integers = {n: v for n, v in parameters.items() if inst.variables[n].type == "Integer"}
-    reals = {n: v for n, v in parameters.items() if n not in integers}
-    if integers:
-        inst.fmu.setInteger(inst.vr(*integers), [int(v) for v in integers.values()])
-    inst.set_named(reals)
-    inst.fmu.enterInitializationMode()
-    inst.fmu.exitInitializationMode()
-    inst.fmu.newDiscreteStates()
-    inst.fmu.enterContinuousTimeMode()
-    return inst
-
-
-def put(inst: Instance, lay: Layout, cycle: Cycle, component: str, t: float,
-        states_by_name: dict[str, float]) -> None:
-    """The cycle's values at t: the states recorded (or given) and the inputs their sources had."""
-    i = int(np.searchsorted(cycle.time, t))
-    x = states(inst.fmu, lay)
-    for k in lay.knowns[:lay.state_count]:
-        x[k.state_index] = states_by_name[k.name] if k.name in states_by_name else cycle.columns[f"{component}.{k.name}"][i]
-    set_states(inst.fmu, x)
-    inputs = {k.name: float(cycle.columns[cycle.sources[(component, k.name)]][i])
-              for k in lay.knowns[lay.state_count:] if (component, k.name) in cycle.sources}
-    inst.set_named(inputs)
-    inst.fmu.setTime(float(cycle.time[i]))
-
-
-def rate_of(cycle: Cycle, column: str, t: float) -> float:
-    return float(np.interp(t, cycle.time, np.gradient(cycle.columns[column], cycle.time)))
-
-
-def hydraulic_state(cycle: Cycle, t: float, **changed: float) -> dict[str, float]:
-    """What the timeseries does not hold: the spools' rates (locals), from the spool positions."""
-    spool_rates = {f"{a}.spool_rate": rate_of(cycle, f"hydraulics.{a}.spool", t)
-                   for a in ("swing", "boom", "arm", "tele", "bucket")}
-    return {**spool_rates, **{k.replace("__", "."): v for k, v in changed.items()}}
-
-
-def mechanical_state(cycle: Cycle, t: float) -> dict[str, float]:
-    """The joint rates (locals), from the joint angles."""
-    return {f"joint_rate.{j}": rate_of(cycle, f"mechanics.joint.{j}", t)
-            for j in ("theta1", "theta2", "theta3", "a3", "theta4")}
-
-
-PHASE_MIDDLES = [2.5 + 5.0 * k for k in range(7)]  # the dig cycle's seven phases of 5 s
 
 
 @pytest.fixture(scope="module")
 def hydraulics(cycle):
-    inst = instance("Hydraulics", cycle)
-    yield inst, layout(inst.md)
-    inst.free()
+    with PointInstance(cycle, "hydraulics") as inst:
+        yield inst
 
 
-def check_hydraulics(inst: Instance, lay: Layout, cycle: Cycle, t: float, where: str, **changed: float):
-    put(inst, lay, cycle, "hydraulics", t, hydraulic_state(cycle, t, **changed))
-    assert_agree(inst, lay, where)
+def check_hydraulics(inst: PointInstance, cycle: Run, t: float, where: str, **changed: float) -> None:
+    inst.put_at(t, hydraulic_state(cycle, t, **changed))
+    assert_agree(inst, where)
 
 
 @pytest.mark.parametrize("t", PHASE_MIDDLES)
 def test_hydraulics_in_every_phase(hydraulics, cycle, t):
-    check_hydraulics(*hydraulics, cycle, t, f"t = {t} s")
+    check_hydraulics(hydraulics, cycle, t, f"t = {t} s")
 
 
 @pytest.mark.parametrize("chamber", ["tele.pA", "arm.pA", "bucket.pA", "boom.pB"])
 def test_hydraulics_with_a_chamber_cavitating(hydraulics, cycle, chamber):
     """Below tank pressure and still emptying: the chamber's stiffness falls with its pressure."""
-    inst, lay = hydraulics
+    inst = hydraulics
     assert inst.get("tank.pressure") == [TANK]
     column = cycle.columns[f"hydraulics.{chamber}"]
     below = np.nonzero(column < 0.97 * TANK)[0]
     for i in below[np.argsort(np.gradient(column, cycle.time)[below])]:  # falling fastest first
         t = float(cycle.time[i])
-        put(inst, lay, cycle, "hydraulics", t, hydraulic_state(cycle, t))
+        inst.put_at(t, hydraulic_state(cycle, t))
         if inst.get(f"der({chamber})")[0] < 0.0:
             break
     assert inst.get(chamber)[0] < TANK and inst.get(f"der({chamber})")[0] < 0.0
-    check_hydraulics(inst, lay, cycle, t, f"{chamber} cavitating at t = {t} s")
+    check_hydraulics(inst, cycle, t, f"{chamber} cavitating at t = {t} s")
 
 
 @pytest.mark.parametrize("changed, opened", [
@@ -264,31 +179,30 @@ def test_hydraulics_with_a_relief_open(hydraulics, cycle, changed, opened):
     """Where the cycle does not go: the dig's state (boom lifting against the soil) with a
     pressure raised past a relief setting (machine.toml: port 380, cross-port 280, main 343 bar,
     all opening over 5 bar) or near the cut-off."""
-    check_hydraulics(*hydraulics, cycle, 12.5, f"{opened}, {changed}", **changed)
+    check_hydraulics(hydraulics, cycle, 12.5, f"{opened}, {changed}", **changed)
 
 
 @pytest.fixture(scope="module")
 def mechanics(cycle):
-    inst = instance("Mechanics", cycle)
-    yield inst, layout(inst.md)
-    inst.free()
+    with PointInstance(cycle, "mechanics") as inst:
+        yield inst
 
 
-def check_mechanics(inst: Instance, lay: Layout, cycle: Cycle, t: float, where: str) -> None:
-    put(inst, lay, cycle, "mechanics", t, mechanical_state(cycle, t))
-    assert_agree(inst, lay, where)
+def check_mechanics(inst: PointInstance, cycle: Run, t: float, where: str) -> None:
+    inst.put_at(t, mechanical_state(cycle, t))
+    assert_agree(inst, where)
 
 
 @pytest.mark.parametrize("t", PHASE_MIDDLES)
 def test_mechanics_in_every_phase(mechanics, cycle, t):
-    check_mechanics(*mechanics, cycle, t, f"t = {t} s")
+    check_mechanics(mechanics, cycle, t, f"t = {t} s")
 
 
 def test_mechanics_in_the_soil(mechanics, cycle):
     force = np.hypot(cycle.columns["mechanics.soil.force_x"], cycle.columns["mechanics.soil.force_z"])
     t = float(cycle.time[np.argmax(force)])
-    check_mechanics(*mechanics, cycle, t, f"largest soil force at t = {t} s")
-    assert mechanics[0].get("soil.depth")[0] > 0.1 and np.hypot(*mechanics[0].get("soil.force_x", "soil.force_z")) > 1e4
+    check_mechanics(mechanics, cycle, t, f"largest soil force at t = {t} s")
+    assert mechanics.get("soil.depth")[0] > 0.1 and np.hypot(*mechanics.get("soil.force_x", "soil.force_z")) > 1e4
 
 
 @pytest.mark.parametrize("cylinder, end", [("tele", "max"), ("bucket", "min")])
@@ -297,8 +211,8 @@ def test_mechanics_at_an_end_stop(mechanics, cycle, cylinder, end):
     length = cycle.columns[f"mechanics.{cylinder}.length"]
     i = int(np.argmax(length) if end == "max" else np.argmin(length))
     t = float(cycle.time[i])
-    check_mechanics(*mechanics, cycle, t, f"{cylinder} at its {end} end at t = {t} s")
-    inst = mechanics[0]
+    check_mechanics(mechanics, cycle, t, f"{cylinder} at its {end} end at t = {t} s")
+    inst = mechanics
     lmin = inst.get(f"geometry.cylinders.{cylinder}.Lmin")[0]
     beyond = inst.get(f"{cylinder}.length")[0] - (lmin + inst.get(f"geometry.cylinders.{cylinder}.stroke")[0]) \
         if end == "max" else lmin - inst.get(f"{cylinder}.length")[0]
@@ -307,10 +221,10 @@ def test_mechanics_at_an_end_stop(mechanics, cycle, cylinder, end):
 
 def test_mechanics_accelerations_are_linear_in_the_forces(mechanics, cycle):
     """d(qdd)/dF is exact: a force step of 1 kN moves the accelerations by exactly the partials."""
-    inst, lay = mechanics
-    put(inst, lay, cycle, "mechanics", 17.5, mechanical_state(cycle, 17.5))
-    rows = inst.vr(*(f"der(joint_rate.{j})" for j in ("theta1", "theta2", "theta3", "a3", "theta4")))
-    force = inst.vr("arm.force")
+    inst = mechanics
+    inst.put_at(17.5, mechanical_state(cycle, 17.5))
+    rows = inst.references(*(f"der(joint_rate.{j})" for j in ("theta1", "theta2", "theta3", "a3", "theta4")))
+    force = inst.references("arm.force")
     before = np.array(inst.fmu.getReal(rows))
     slope = np.array(inst.fmu.getDirectionalDerivative(rows, force, [1.0]))
     value = inst.fmu.getReal(force)[0]
