@@ -428,6 +428,48 @@ static void check_table(void)
     }
 }
 
+/* The higher-order coupling tables (fmu_model.h, fmu_time_derivative): each entry a continuous Real
+ * input or output, once, with a double member; an input's member is no variable's storage (the
+ * importer writes it, not the model). */
+static void check_time_derivatives(const fmu_time_derivative *table, size_t count, fmu_causality causality)
+{
+    const fmu_model *m = model;
+    const char *kind = causality == FMU_INPUT ? "input_derivatives" : "output_derivatives";
+    size_t i, k;
+    if (count > 0 && table == NULL) {
+        die("%s: %zu entries declared, but no table", kind, count);
+    }
+    for (i = 0; i < count; ++i) {
+        const fmu_time_derivative *d = &table[i];
+        const fmu_variable *v;
+        if (d->value_reference >= m->variable_count) {
+            die("%s[%zu]: value reference %u is no variable", kind, i, d->value_reference);
+        }
+        v = &m->variables[d->value_reference];
+        if (v->causality != causality || v->type != FMU_REAL || v->variability != FMU_CONTINUOUS) {
+            die_at(d->value_reference, causality == FMU_INPUT ? "input_derivatives: not a continuous Real input"
+                                                              : "output_derivatives: not a continuous Real output");
+        }
+        if (d->offset % sizeof(double) != 0 || d->offset + sizeof(double) > m->data_size) {
+            die_at(d->value_reference, "its derivative's offset does not point at a double inside the model struct");
+        }
+        for (k = 0; k < i; ++k) {
+            if (table[k].value_reference == d->value_reference) {
+                die_at(d->value_reference, "its derivative is declared twice");
+            }
+            if (causality == FMU_INPUT && table[k].offset == d->offset) {
+                die_at(d->value_reference, "its derivative shares its member with another input's");
+            }
+        }
+        for (k = 0; k < m->variable_count && causality == FMU_INPUT; ++k) {
+            const fmu_variable *w = &m->variables[k];
+            if (d->offset < w->offset + storage_size(w) && w->offset < d->offset + sizeof(double)) {
+                die_at(d->value_reference, "its derivative's member is a variable's storage");
+            }
+        }
+    }
+}
+
 /* ------------------------------------------------------------------------------------------------
  * modelDescription.xml
  */
@@ -621,8 +663,8 @@ static void append_model_description(text_buffer *b, const char *guid, int argc,
     append_capabilities(b, argc, argv);
     append(b, "  </ModelExchange>\n");
     append(b, "  <CoSimulation modelIdentifier=\"%s\" canHandleVariableCommunicationStepSize=\"true\""
-              " canInterpolateInputs=\"false\" maxOutputDerivativeOrder=\"0\" canRunAsynchronuously=\"false\"",
-           m->identifier);
+              " canInterpolateInputs=\"%s\" maxOutputDerivativeOrder=\"%d\" canRunAsynchronuously=\"false\"",
+           m->identifier, m->input_derivative_count > 0 ? "true" : "false", m->output_derivative_count > 0 ? 1 : 0);
     append_capabilities(b, argc, argv);
     append(b, "  </CoSimulation>\n");
     append_units(b);
@@ -775,6 +817,8 @@ int main(int argc, char **argv)
         return 2;
     }
     check_table();
+    check_time_derivatives(model->input_derivatives, model->input_derivative_count, FMU_INPUT);
+    check_time_derivatives(model->output_derivatives, model->output_derivative_count, FMU_OUTPUT);
     append_model_description(&unhashed, "", argc - 2, argv + 2);
     fnv1a_128(unhashed.text, unhashed.length, h);
     snprintf(guid, sizeof guid, "{%08lx-%04lx-%04lx-%04lx-%04lx%08lx}", (unsigned long)h[3],

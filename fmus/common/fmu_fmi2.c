@@ -1033,9 +1033,15 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     return get_values(c, "fmi2GetBoolean", FMU_BOOLEAN, vr, nvr, NULL, value);
 }
 
+static void hold_set_inputs(fmu_instance *fi, const fmi2ValueReference vr[], size_t nvr);
+
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
 {
-    return set_values(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, NULL);
+    const fmi2Status status = set_values(c, "fmi2SetReal", FMU_REAL, vr, nvr, value, NULL);
+    if (status == fmi2OK) {
+        hold_set_inputs((fmu_instance *)c, vr, nvr);
+    }
+    return status;
 }
 
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[])
@@ -1335,20 +1341,26 @@ static fmi2Status update_discrete(fmu_instance *fi, const char *function)
  * Co-Simulation
  */
 
-/* Integrate the continuous states up to t (no time event inside); on failure restore them. */
+static void ramp_inputs(fmu_instance *fi, double dt);
+
+/* Integrate the continuous states up to t (no time event inside); on failure restore them. The
+ * ramped inputs move on with the states. */
 static fmi2Status advance_to(fmu_instance *fi, double t)
 {
     char why[MESSAGE_SIZE];
-    if (fi->state_count == 0 || !(t > fi->frame.time)) {
+    if (!(t > fi->frame.time)) {
         return fmi2OK;
     }
-    memcpy(fi->trial, fi->data, fi->model->data_size);
-    if (fi->model->advance(fi->data, fi->frame.time, t, fi->frame.tolerance, why, sizeof why) != 0) {
-        memcpy(fi->data, fi->trial, fi->model->data_size);
-        fi->frame.phase = PHASE_STEP_FAILED;
-        say(fi, fmi2Discard, "fmi2DoStep: step from %.17g s to %.17g s discarded: %s", fi->frame.time, t, why);
-        return fmi2Discard;
+    if (fi->state_count > 0) {
+        memcpy(fi->trial, fi->data, fi->model->data_size);
+        if (fi->model->advance(fi->data, fi->frame.time, t, fi->frame.tolerance, why, sizeof why) != 0) {
+            memcpy(fi->data, fi->trial, fi->model->data_size);
+            fi->frame.phase = PHASE_STEP_FAILED;
+            say(fi, fmi2Discard, "fmi2DoStep: step from %.17g s to %.17g s discarded: %s", fi->frame.time, t, why);
+            return fmi2Discard;
+        }
     }
+    ramp_inputs(fi, t - fi->frame.time);
     fi->frame.time = t;
     fi->frame.values_stale = 1;
     return fmi2OK;
@@ -1412,28 +1424,135 @@ fmi2Status fmi2CancelStep(fmi2Component c)
     return fail(fi, "fmi2CancelStep: no step is in progress (fmi2DoStep runs synchronously)");
 }
 
+/* ------------------------------------------------------------------------------------------------
+ * Higher-order coupling (Co-Simulation, first order): fmu_model.h, fmu_time_derivative, says what
+ * a derivative means and how long an input's holds.
+ */
+
+/* The model's entry for vr in a derivative table, or NULL. */
+static const fmu_time_derivative *time_derivative(const fmu_time_derivative *table, size_t count,
+                                                  fmi2ValueReference vr)
+{
+    size_t i;
+    for (i = 0; i < count; ++i) {
+        if (table[i].value_reference == vr) {
+            return &table[i];
+        }
+    }
+    return NULL;
+}
+
+static double *derivative_in(unsigned char *data, const fmu_time_derivative *d)
+{
+    return (double *)(void *)(data + d->offset);
+}
+
+/* fmi2SetReal has set these inputs: their derivatives are 0 until set again. */
+static void hold_set_inputs(fmu_instance *fi, const fmi2ValueReference vr[], size_t nvr)
+{
+    const fmu_model *m = fi->model;
+    size_t i;
+    for (i = 0; i < nvr && m->input_derivative_count > 0; ++i) {
+        const fmu_time_derivative *d = time_derivative(m->input_derivatives, m->input_derivative_count, vr[i]);
+        if (d != NULL) {
+            *derivative_in(fi->data, d) = 0.0;
+        }
+    }
+}
+
+/* The states have advanced by dt: every ramped input moves on along its line. */
+static void ramp_inputs(fmu_instance *fi, double dt)
+{
+    const fmu_model *m = fi->model;
+    size_t i;
+    for (i = 0; i < m->input_derivative_count; ++i) {
+        const fmu_time_derivative *d = &m->input_derivatives[i];
+        *real_in(fi->data, &m->variables[d->value_reference]) += *derivative_in(fi->data, d) * dt;
+    }
+}
+
+/* 0 if every (vr, order) names a declared derivative of order 1, else fmi2Error (logged). */
+static fmi2Status check_derivatives(fmu_instance *fi, const char *function, const fmu_time_derivative *table,
+                                    size_t count, const char *what, const fmi2ValueReference vr[], size_t nvr,
+                                    const fmi2Integer order[], const void *values)
+{
+    size_t i;
+    if (nvr > 0 && (vr == NULL || order == NULL || values == NULL)) {
+        return fail(fi, "%s: vr[], order[] or value[] is NULL", function);
+    }
+    for (i = 0; i < nvr; ++i) {
+        const fmu_variable *v = variable(fi, vr[i]);
+        if (v == NULL) {
+            return fail(fi, "%s: value reference %u is no variable of %s", function, vr[i], fi->model->identifier);
+        }
+        if (time_derivative(table, count, vr[i]) == NULL) {
+            return fail(fi, "%s: %s has no time derivative %s (not declared by %s)", function, v->name, what,
+                        fi->model->identifier);
+        }
+        if (order[i] != 1) {
+            return fail(fi, "%s: %s: derivative order %d refused, only 1 is provided", function, v->name,
+                        (int)order[i]);
+        }
+    }
+    return fmi2OK;
+}
+
 fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                        const fmi2Integer order[], const fmi2Real value[])
 {
     fmu_instance *fi = enter_as(c, fmi2CoSimulation, "fmi2SetRealInputDerivatives",
                                 PHASE_INSTANTIATED | PHASE_INITIALIZATION | PHASE_STEP_COMPLETE);
-    (void)vr, (void)nvr, (void)order, (void)value;
+    const fmu_model *m;
+    size_t i;
     if (fi == NULL) {
         return fmi2Error;
     }
-    return fail(fi, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs=\"false\")");
+    m = fi->model;
+    if (check_derivatives(fi, "fmi2SetRealInputDerivatives", m->input_derivatives, m->input_derivative_count,
+                          "to interpolate with", vr, nvr, order, value) != fmi2OK) {
+        return fmi2Error;
+    }
+    for (i = 0; i < nvr; ++i) {
+        if (!isfinite(value[i])) {
+            return fail(fi, "fmi2SetRealInputDerivatives: der(%s) = %g refused: only finite values are accepted",
+                        variable(fi, vr[i])->name, value[i]);
+        }
+    }
+    for (i = 0; i < nvr; ++i) {
+        *derivative_in(fi->data, time_derivative(m->input_derivatives, m->input_derivative_count, vr[i])) = value[i];
+    }
+    fi->frame.values_stale = 1;
+    return fmi2OK;
 }
 
 fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                         const fmi2Integer order[], fmi2Real value[])
 {
     fmu_instance *fi = enter_as(c, fmi2CoSimulation, "fmi2GetRealOutputDerivatives",
-                                PHASE_STEP_COMPLETE | PHASE_STEP_FAILED | PHASE_TERMINATED | PHASE_ERROR);
-    (void)vr, (void)nvr, (void)order, (void)value;
+                                PHASES_GET & (PHASE_INITIALIZATION | PHASE_STEP_COMPLETE | PHASE_STEP_FAILED |
+                                              PHASE_TERMINATED | PHASE_ERROR));
+    const fmu_model *m;
+    size_t i;
     if (fi == NULL) {
         return fmi2Error;
     }
-    return fail(fi, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder=\"0\")");
+    m = fi->model;
+    if (check_derivatives(fi, "fmi2GetRealOutputDerivatives", m->output_derivatives, m->output_derivative_count,
+                          "to give", vr, nvr, order, value) != fmi2OK) {
+        return fmi2Error;
+    }
+    if (nvr > 0 && update_calculated(fi, "fmi2GetRealOutputDerivatives") != fmi2OK) {
+        return fmi2Error;
+    }
+    for (i = 0; i < nvr; ++i) {
+        value[i] = *derivative_in(fi->data, time_derivative(m->output_derivatives, m->output_derivative_count, vr[i]));
+        if (!isfinite(value[i])) {
+            return fail(fi, "fmi2GetRealOutputDerivatives: der(%s) is not finite at t = %.17g s (the model's "
+                            "equations failed there)",
+                        variable(fi, vr[i])->name, fi->frame.time);
+        }
+    }
+    return fmi2OK;
 }
 
 #define PHASES_STATUS (PHASE_STEP_COMPLETE | PHASE_STEP_FAILED | PHASE_TERMINATED)

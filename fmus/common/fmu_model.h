@@ -100,6 +100,32 @@ typedef struct {
     double start_time, stop_time, tolerance, step_size;
 } fmu_experiment;
 
+/* Higher-order coupling in Co-Simulation (FMI 2.0 section 4.2.1), first order only: a Real
+ * variable and the struct member that holds its first time derivative.
+ *
+ * Input derivatives (fmi2SetRealInputDerivatives, canInterpolateInputs="true"): the standard sets
+ * inputs and their derivatives "with respect to the beginning of a communication time step" and
+ * says no more about how long a derivative holds. What the framework implements: the input is the
+ * line u(t) = u + du (t - t_c) from the communication point t_c where it was set, for as many
+ * fmi2DoStep calls as follow, so the input stays continuous; the framework keeps the member u on
+ * that line (u += du dt whenever the states have advanced by dt, also at a time event inside a
+ * step), so that advance(t_from, ...) sees u(t) = u + du (t - t_from) and event_update() sees
+ * u at its instant. fmi2SetReal of the input sets du = 0: a value set without a derivative is
+ * held, as by an FMU that cannot interpolate, and an importer that interpolates sets the value
+ * first and then its derivative, as the standard's calling sequence has it. The member is model
+ * data (FMU states carry it); it must be no variable's storage. The model's equations read it.
+ *
+ * Output derivatives (fmi2GetRealOutputDerivatives, maxOutputDerivativeOrder="1"): the member is
+ * computed by evaluate() with the output, at the FMU's current time (after fmi2DoStep: the step's
+ * end); it may be another variable's storage (a state's output derivative is that state's der()).
+ *
+ * Only the declared variables take or give a derivative; the framework refuses the others and
+ * every order but 1, naming the variable, and refuses a derivative that is not finite. */
+typedef struct {
+    unsigned value_reference; /* a continuous Real input (input_derivatives) or output (output_derivatives) */
+    size_t offset;            /* offsetof(model struct, member): double */
+} fmu_time_derivative;
+
 typedef struct {
     const char *identifier;   /* modelIdentifier, the binary's and the .fmu's name */
     const char *description;  /* one sentence for the XML and the documentation */
@@ -121,6 +147,12 @@ typedef struct {
      * holds: fmu_describe writes resources/<table_file> with two rows, at the default experiment's
      * start and stop time, of these values. */
     const char *table_file;
+
+    /* Higher-order coupling (see fmu_time_derivative); NULL, 0: none. */
+    const fmu_time_derivative *input_derivatives;
+    size_t input_derivative_count;
+    const fmu_time_derivative *output_derivatives;
+    size_t output_derivative_count;
 
     /* All callbacks may be NULL when the model has nothing to do there. */
 

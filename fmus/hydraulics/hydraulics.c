@@ -215,20 +215,22 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
     }
 
     /* Cylinders: chamber volumes from the stroke position x = length - L_min (held inputs: the
-     * length moves on with the velocity), displacement flows A v, port reliefs to tank, and the
+     * length moves on with the velocity, the velocity with its acceleration), displacement flows A v, port reliefs to tank, and the
      * leakage across the piston, laminar. */
     for (c = 0; c < CYLINDER_COUNT; c++) {
         const cylinder_parameters *cyl = &p->cylinder[c];
         const int a = CHAMBER(CYLINDER_SECTION(c), SIDE_A), b = CHAMBER(CYLINDER_SECTION(c), SIDE_B);
         const double n = cyl->count;
         double cap_area, rod_side_area;
-        const double position = clamp(u->length[c] + u->velocity[c] * elapsed - cyl->min_length, 0.0, cyl->stroke);
+        const double velocity = u->velocity[c] + u->acceleration[c] * elapsed;
+        const double travel = (u->velocity[c] + 0.5 * u->acceleration[c] * elapsed) * elapsed;
+        const double position = clamp(u->length[c] + travel - cyl->min_length, 0.0, cyl->stroke);
         const double leak = n * cyl->leakage * (x[a] - x[b]);
         cylinder_areas(cyl, &cap_area, &rod_side_area);
         volume[a] = n * (cyl->dead_volume + cap_area * position);
         volume[b] = n * (cyl->dead_volume + rod_side_area * (cyl->stroke - position));
-        flow[a] -= n * cap_area * u->velocity[c] + leak;
-        flow[b] += n * rod_side_area * u->velocity[c] + leak;
+        flow[a] -= n * cap_area * velocity + leak;
+        flow[b] += n * rod_side_area * velocity + leak;
         SLOPE(a, a, -n * cyl->leakage);
         SLOPE(a, b, n * cyl->leakage);
         SLOPE(b, a, n * cyl->leakage);
@@ -252,7 +254,7 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
     {
         const int a = CHAMBER(SECTION_SWING, SIDE_A), b = CHAMBER(SECTION_SWING, SIDE_B);
         const double displacement = frame_displacement(p);
-        const double q_motor = displacement * u->swing_speed;
+        const double q_motor = displacement * (u->swing_speed + u->swing_acceleration * elapsed);
         const double leak = p->motor_leakage * (x[a] - x[b]);
         double slope_ab, slope_ba;
         const double q_ab = relief_flow(x[a] - x[b] - p->cross_relief_pressure, relief_gradient, transition, &slope_ab);
@@ -351,4 +353,22 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
         out->pump_power = dxdt[X_PUMP_ENERGY];
         out->throttling_power = throttling;
     }
+}
+
+/* The force and torque laws of hydraulic_rates differentiated in time (the areas are constant):
+ * dF/dt = count (A_cap dpA/dt - A_rod dpB/dt), dT/dt = ratio D (dpA/dt - dpB/dt). */
+void hydraulic_output_rates(const hydraulic_parameters *p, const double dxdt[STATE_COUNT],
+                            double force_rate[CYLINDER_COUNT], double *torque_rate)
+{
+    const double *pressure_rate = dxdt + X_CHAMBER;
+    int c;
+    for (c = 0; c < CYLINDER_COUNT; c++) {
+        const cylinder_parameters *cyl = &p->cylinder[c];
+        const int a = CHAMBER(CYLINDER_SECTION(c), SIDE_A), b = CHAMBER(CYLINDER_SECTION(c), SIDE_B);
+        double cap_area, rod_side_area;
+        cylinder_areas(cyl, &cap_area, &rod_side_area);
+        force_rate[c] = cyl->count * (pressure_rate[a] * cap_area - pressure_rate[b] * rod_side_area);
+    }
+    *torque_rate = frame_displacement(p)
+                   * (pressure_rate[CHAMBER(SECTION_SWING, SIDE_A)] - pressure_rate[CHAMBER(SECTION_SWING, SIDE_B)]);
 }

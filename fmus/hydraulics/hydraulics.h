@@ -61,6 +61,8 @@ typedef struct {
     double command[SECTION_COUNT];                      /* 1, in [-1, 1] */
     double length[CYLINDER_COUNT], velocity[CYLINDER_COUNT]; /* m, m/s */
     double swing_angle, swing_speed;                    /* rad, rad/s */
+    /* the rates of the velocities while the inputs are held (m/s^2, rad/s^2; 0: held constant) */
+    double acceleration[CYLINDER_COUNT], swing_acceleration;
 } hydraulic_inputs;
 
 /* What the equations give besides the state rates. */
@@ -83,9 +85,15 @@ void cylinder_areas(const cylinder_parameters *cyl, double *cap, double *rod_sid
 double frame_displacement(const hydraulic_parameters *p);
 
 /* State rates dxdt (and, when not NULL, the outputs and the stiff Jacobian) at state x, with the
- * inputs held since `elapsed` seconds: the cylinder lengths move on with their velocities. */
+ * inputs held since `elapsed` seconds: the velocities move on with their accelerations, the
+ * cylinder lengths with the velocities. */
 void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
                      const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
                      stiff_jacobian *jacobian);
+
+/* The time derivatives of the cylinder forces and the motor torque (hydraulic_outputs) from the
+ * state rates dxdt of hydraulic_rates. */
+void hydraulic_output_rates(const hydraulic_parameters *p, const double dxdt[STATE_COUNT],
+                            double force_rate[CYLINDER_COUNT], double *torque_rate);
 
 #endif

@@ -50,6 +50,11 @@ typedef struct {
     double x[STATE_COUNT];    /* states */
     double dxdt[STATE_COUNT]; /* their rates */
     hydraulic_outputs outputs;
+    double force_rate[CYLINDER_COUNT], torque_rate; /* their time derivatives (N/s, N m/s) */
+    /* Derivatives an importer may give the lengths and the swing angle, accepted so that it can ramp
+     * every input it takes from the mechanics alike: the chamber volumes follow the stroke that the
+     * velocity input (the length's rate) moves, and the circuit does not depend on the angle. */
+    double length_rate[CYLINDER_COUNT], swing_angle_rate;
     trbdf2_work work;
 } hydraulics;
 
@@ -161,6 +166,7 @@ static void evaluate(void *data, double time)
     hydraulics *m = data;
     (void)time;
     hydraulic_rates(&m->parameters, &m->inputs, 0.0, m->x, m->dxdt, &m->outputs, NULL);
+    hydraulic_output_rates(&m->parameters, m->dxdt, m->force_rate, &m->torque_rate);
 }
 
 /* The port pressures start at their start values, raised on the side that carries the initial
@@ -594,6 +600,31 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_INITIAL_FORCE(3)] = INITIAL_LOAD("initial.bucket.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[3]),
 };
 
+/* Higher-order coupling (fmu_model.h, fmu_time_derivative): the inputs from the mechanics ramp
+ * (hydraulic_rates: the velocities move on with their rates, the lengths with the velocities), and
+ * the outputs to the mechanics and the controller give their rates: the port pressures' are their
+ * der(), the forces' and the torque's follow from them (hydraulic_output_rates). */
+#define CYLINDER_INPUT_RATES(c)                                                                     \
+    {VR_CYLINDER(c, CYLINDER_LENGTH), offsetof(hydraulics, length_rate[c])},                       \
+        {VR_CYLINDER(c, CYLINDER_VELOCITY), offsetof(hydraulics, inputs.acceleration[c])}
+static const fmu_time_derivative input_derivatives[] = {
+    CYLINDER_INPUT_RATES(0), CYLINDER_INPUT_RATES(1), CYLINDER_INPUT_RATES(2), CYLINDER_INPUT_RATES(3),
+    {VR_SWING_ANGLE, offsetof(hydraulics, swing_angle_rate)},
+    {VR_SWING_SPEED, offsetof(hydraulics, inputs.swing_acceleration)},
+};
+#define PORT_RATES(s)                                                                               \
+    {VR_SECTION(s, SECTION_PA), offsetof(hydraulics, dxdt[X_CHAMBER + CHAMBER(s, SIDE_A)])},       \
+        {VR_SECTION(s, SECTION_PB), offsetof(hydraulics, dxdt[X_CHAMBER + CHAMBER(s, SIDE_B)])}
+static const fmu_time_derivative output_derivatives[] = {
+    PORT_RATES(SECTION_SWING), PORT_RATES(SECTION_BOOM), PORT_RATES(SECTION_ARM), PORT_RATES(SECTION_TELE),
+    PORT_RATES(SECTION_BUCKET),
+    {VR_CYLINDER(0, CYLINDER_FORCE), offsetof(hydraulics, force_rate[0])},
+    {VR_CYLINDER(1, CYLINDER_FORCE), offsetof(hydraulics, force_rate[1])},
+    {VR_CYLINDER(2, CYLINDER_FORCE), offsetof(hydraulics, force_rate[2])},
+    {VR_CYLINDER(3, CYLINDER_FORCE), offsetof(hydraulics, force_rate[3])},
+    {VR_SWING_TORQUE, offsetof(hydraulics, torque_rate)},
+};
+
 const fmu_model fmu_model_definition = {
     .identifier = "Hydraulics",
     .description = "Excavator hydraulics: LUDV valve sections, load-sensing pump, cylinders and swing motor",
@@ -601,11 +632,15 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(hydraulics),
-    .data_version = 2,
+    .data_version = 3,
     .default_experiment = {.start_time = 0.0, .stop_time = 35.0, .tolerance = 1e-4,
                            .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
     .validate = validate,
     .initialize = initialize,
     .evaluate = evaluate,
     .advance = advance,
+    .input_derivatives = input_derivatives,
+    .input_derivative_count = sizeof input_derivatives / sizeof input_derivatives[0],
+    .output_derivatives = output_derivatives,
+    .output_derivative_count = sizeof output_derivatives / sizeof output_derivatives[0],
 };

@@ -57,10 +57,13 @@ typedef struct {
     double force[EXC_NACT]; /* hydraulic force of each cylinder function ([EXC_SWING] unused) */
     double swing_torque;
     double pressure_cap[EXC_NACT], pressure_rod[EXC_NACT];
+    /* the inputs' rates over a step (higher-order coupling; 0: held): they ramp from the step's start */
+    double force_rate[EXC_NACT], swing_torque_rate, pressure_cap_rate[EXC_NACT], pressure_rod_rate[EXC_NACT];
     /* states and their derivatives */
     double x[N_STATES], dx[N_STATES];
     /* outputs */
     double actuator[EXC_NACT], actuator_rate[EXC_NACT];
+    double actuator_acceleration[EXC_NACT]; /* the rates' time derivatives */
     double tip[4];
     double soil_force[3], soil_depth;
     double kinetic, potential;
@@ -120,12 +123,14 @@ typedef struct {
 
 static const int cylinder_joint[EXC_NACT] = {EXC_Q_THETA1, EXC_Q_THETA2, EXC_Q_THETA3, EXC_Q_A3, EXC_Q_THETA4};
 
-static int equations(const mechanics *m, const double *x, instant *out)
+/* elapsed: the time since the inputs were set, along which they ramp with their rates. */
+static int equations(const mechanics *m, const double *x, double elapsed, instant *out)
 {
     const exc_geometry *g = &m->body.geometry;
     const double *q = x + X_Q, *qd = x + X_QD;
     double lo[EXC_NACT], hi[EXC_NACT], tau[EXC_NQ], tip_velocity[3], blade_up[3], force_rz[2];
     double payload = fmax(x[X_PAYLOAD], 0.0), c1 = cos(q[EXC_Q_THETA1]), s1 = sin(q[EXC_Q_THETA1]);
+    const double swing_torque = m->swing_torque + m->swing_torque_rate * elapsed;
     double input_power, friction_power = 0.0, stop_power = 0.0, soil_power, fill, radial_rate = 0.0, height_rate = 0.0;
     mech_terms terms;
     int c, j;
@@ -134,15 +139,17 @@ static int equations(const mechanics *m, const double *x, instant *out)
         return 1; /* the bucket linkage cannot be assembled at this theta4 */
     }
     exc_actuator_limits(g, lo, hi);
-    tau[EXC_Q_THETA1] = m->swing_torque;
+    tau[EXC_Q_THETA1] = swing_torque;
     out->actuator[EXC_SWING] = q[EXC_Q_THETA1];
     out->actuator_rate[EXC_SWING] = qd[EXC_Q_THETA1];
-    input_power = m->swing_torque * qd[EXC_Q_THETA1];
+    input_power = swing_torque * qd[EXC_Q_THETA1];
     /* cylinder forces do virtual work on their joint: tau_j = (d length / d q_j) F */
     for (c = EXC_BOOM; c < EXC_NACT; c++) {
         double dlength = terms.actuator_derivative[c];
         double v = dlength * qd[cylinder_joint[c]];
-        double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure;
+        double force = m->force[c] + m->force_rate[c] * elapsed;
+        double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure
+                           + (m->pressure_cap_rate[c] + m->pressure_rod_rate[c]) * elapsed;
         double friction = seal_friction(&m->friction, v, pressures, (double)m->count[c]);
         double driven_mass, stop;
         j = cylinder_joint[c];
@@ -150,8 +157,8 @@ static int equations(const mechanics *m, const double *x, instant *out)
         stop = end_stop_force(&m->stop[c], terms.actuator[c], v, lo[c], hi[c], driven_mass);
         out->actuator[c] = terms.actuator[c];
         out->actuator_rate[c] = v;
-        tau[j] = dlength * (m->force[c] + friction + stop);
-        input_power += m->force[c] * v;
+        tau[j] = dlength * (force + friction + stop);
+        input_power += force * v;
         friction_power += friction * v;
         stop_power += stop * v;
     }
@@ -207,18 +214,54 @@ static int equations(const mechanics *m, const double *x, instant *out)
     return 0;
 }
 
+/* The integrator's view: the model and the start of the interval its inputs ramp from. */
+typedef struct {
+    const mechanics *model;
+    double t_from;
+} integration;
+
 static int rates(void *context, double t, const double *x, double *dxdt)
 {
+    const integration *in = context;
     instant now;
     int i;
-    (void)t;
-    if (equations((const mechanics *)context, x, &now)) {
+    if (equations(in->model, x, t - in->t_from, &now)) {
         return 1;
     }
     for (i = 0; i < N_STATES; i++) {
         dxdt[i] = now.rate[i];
     }
     return 0;
+}
+
+/* The actuators' accelerations, for the derivatives of the velocity outputs: with each cylinder on
+ * one joint, v = l'(q) qd, so dv/dt = l'(q) qdd + l''(q) qd^2. l'' is the central difference
+ * quotient of l' (exc_actuator_derivatives) over +-1e-6 in every joint at once, which the
+ * diagonal Jacobian allows: truncation about 1e-12, round-off about 1e-10 of l''. NaN where the
+ * bucket linkage does not assemble. */
+static void actuator_accelerations(const mechanics *m, const double *q, const double *qd, const double *qdd,
+                                   double acceleration[EXC_NACT])
+{
+    const double delta = 1e-6;
+    double plus[EXC_NQ], minus[EXC_NQ], slope[EXC_NACT], slope_plus[EXC_NACT], slope_minus[EXC_NACT];
+    int c;
+    for (c = 0; c < EXC_NQ; c++) {
+        plus[c] = q[c] + delta;
+        minus[c] = q[c] - delta;
+    }
+    if (exc_actuator_derivatives(&m->body.geometry, q, slope, NULL) != EXC_OK ||
+        exc_actuator_derivatives(&m->body.geometry, plus, slope_plus, NULL) != EXC_OK ||
+        exc_actuator_derivatives(&m->body.geometry, minus, slope_minus, NULL) != EXC_OK) {
+        for (c = 0; c < EXC_NACT; c++) {
+            acceleration[c] = NAN;
+        }
+        return;
+    }
+    for (c = 0; c < EXC_NACT; c++) {
+        const int j = cylinder_joint[c];
+        const double curvature = (slope_plus[c] - slope_minus[c]) / (2.0 * delta);
+        acceleration[c] = slope[c] * qdd[j] + curvature * qd[j] * qd[j];
+    }
 }
 
 /* ---- the FMU callbacks ------------------------------------------------------------------------- */
@@ -229,9 +272,12 @@ static void evaluate(void *data, double time)
     instant now;
     int i;
     (void)time;
-    if (equations(m, m->x, &now)) {
+    if (equations(m, m->x, 0.0, &now)) {
         for (i = 0; i < N_STATES; i++) {
             m->dx[i] = NAN; /* an importer's solver must step back */
+        }
+        for (i = 0; i < EXC_NACT; i++) {
+            m->actuator_acceleration[i] = NAN;
         }
         return;
     }
@@ -251,6 +297,7 @@ static void evaluate(void *data, double time)
     m->soil_depth = now.soil.depth;
     m->kinetic = now.kinetic;
     m->potential = now.potential;
+    actuator_accelerations(m, m->x + X_Q, m->x + X_QD, m->dx + X_QD, m->actuator_acceleration);
 }
 
 /* What the geometry has besides its parameters: the joint limits and the four-bar's assembly
@@ -340,6 +387,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     mechanics *m = data;
     double absolute[N_STATES], relative = fmin(tolerance, m->tolerance);
     erk_settings settings;
+    integration in;
     int i;
     for (i = 0; i < N_STATES; i++) {
         absolute[i] = scale[i] * relative;
@@ -349,7 +397,9 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     settings.absolute_tolerance = absolute;
     settings.max_step = m->max_step;
     settings.max_steps = 200000;
-    if (erk_integrate(rates, m, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
+    in.model = m;
+    in.t_from = t_from;
+    if (erk_integrate(rates, &in, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
         return 1;
     }
     m->accepted_steps = (double)m->work.accepted;
@@ -617,6 +667,31 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_HOLDING_SWING] = CALCULATED("swing.holding_torque", "N.m", holding[EXC_SWING], "swing torque that holds the initial pose at rest (0 on level ground)"),
 };
 
+/* Higher-order coupling (fmu_model.h, fmu_time_derivative): the hydraulic inputs ramp (equations()),
+ * and the outputs the hydraulics take give their exact rates from the state's: the angle's and the
+ * lengths' are the speed and velocity outputs, theirs the accelerations (actuator_accelerations). */
+#define RATE(vr, member) {vr, offsetof(mechanics, member)}
+static const fmu_time_derivative input_derivatives[] = {
+    RATE(VR_FORCE_BOOM, force_rate[EXC_BOOM]), RATE(VR_FORCE_ARM, force_rate[EXC_ARM]),
+    RATE(VR_FORCE_TELE, force_rate[EXC_TELE]), RATE(VR_FORCE_BUCKET, force_rate[EXC_BUCKET]),
+    RATE(VR_SWING_TORQUE, swing_torque_rate),
+    RATE(VR_PA_BOOM, pressure_cap_rate[EXC_BOOM]), RATE(VR_PA_ARM, pressure_cap_rate[EXC_ARM]),
+    RATE(VR_PA_TELE, pressure_cap_rate[EXC_TELE]), RATE(VR_PA_BUCKET, pressure_cap_rate[EXC_BUCKET]),
+    RATE(VR_PB_BOOM, pressure_rod_rate[EXC_BOOM]), RATE(VR_PB_ARM, pressure_rod_rate[EXC_ARM]),
+    RATE(VR_PB_TELE, pressure_rod_rate[EXC_TELE]), RATE(VR_PB_BUCKET, pressure_rod_rate[EXC_BUCKET]),
+};
+static const fmu_time_derivative output_derivatives[] = {
+    RATE(VR_SWING_ANGLE, actuator_rate[EXC_SWING]), RATE(VR_LENGTH_BOOM, actuator_rate[EXC_BOOM]),
+    RATE(VR_LENGTH_ARM, actuator_rate[EXC_ARM]), RATE(VR_LENGTH_TELE, actuator_rate[EXC_TELE]),
+    RATE(VR_LENGTH_BUCKET, actuator_rate[EXC_BUCKET]),
+    RATE(VR_SWING_SPEED, actuator_acceleration[EXC_SWING]),
+    RATE(VR_VELOCITY_BOOM, actuator_acceleration[EXC_BOOM]),
+    RATE(VR_VELOCITY_ARM, actuator_acceleration[EXC_ARM]),
+    RATE(VR_VELOCITY_TELE, actuator_acceleration[EXC_TELE]),
+    RATE(VR_VELOCITY_BUCKET, actuator_acceleration[EXC_BUCKET]),
+};
+#undef RATE
+
 const fmu_model fmu_model_definition = {
     .identifier = "Mechanics",
     .description = "Multibody attachment of a telescopic excavator: swing, boom, arm, telescopic arm, bucket "
@@ -625,11 +700,15 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VR_COUNT,
     .data_size = sizeof(mechanics),
-    .data_version = 3,
+    .data_version = 4,
     .default_experiment = {0.0, 10.0, 1e-6, 1e-3},
     .reset = reset,
     .validate = validate,
     .initialize = initialize,
     .evaluate = evaluate,
     .advance = advance,
+    .input_derivatives = input_derivatives,
+    .input_derivative_count = sizeof input_derivatives / sizeof input_derivatives[0],
+    .output_derivatives = output_derivatives,
+    .output_derivative_count = sizeof output_derivatives / sizeof output_derivatives[0],
 };
