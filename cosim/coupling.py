@@ -12,13 +12,15 @@ from numpy.typing import NDArray
 
 from .project import shared_library
 
-FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep")  # by coupling_function (coupling.h)
+FUNCTIONS = ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep", "fmi2GetRealOutputDerivatives",
+             "fmi2SetRealInputDerivatives")  # by coupling_function (coupling.h)
 
 
 class _Link(ctypes.Structure):
     _fields_ = [("source", ctypes.c_void_p), ("get", ctypes.c_void_p), ("source_refs", ctypes.c_void_p),
                 ("target", ctypes.c_void_p), ("set", ctypes.c_void_p), ("target_refs", ctypes.c_void_p),
-                ("count", ctypes.c_size_t), ("column", ctypes.c_size_t), ("lagging", ctypes.c_int)]
+                ("count", ctypes.c_size_t), ("column", ctypes.c_size_t), ("lagging", ctypes.c_int),
+                ("get_derivatives", ctypes.c_void_p), ("set_derivatives", ctypes.c_void_p), ("ramped", ctypes.c_int)]
 
 
 class _Stage(ctypes.Structure):
@@ -36,6 +38,7 @@ class _Run(ctypes.Structure):
                 ("jacobi", ctypes.c_int), ("extrapolate", ctypes.c_int), ("weights", ctypes.c_double * 2),
                 ("start_time", ctypes.c_double), ("macro_step", ctypes.c_double),
                 ("history", ctypes.c_void_p), ("width", ctypes.c_size_t), ("scratch", ctypes.c_void_p),
+                ("interpolate", ctypes.c_int), ("slopes", ctypes.c_void_p), ("orders", ctypes.c_void_p),
                 ("failure", _Failure)]
 
 
@@ -73,15 +76,22 @@ def _address(dll: ctypes.CDLL, function: str) -> int:
 class StepLoop:
     """Macro steps over the stepped FMUs, in order, each with its input links; every value given goes
     through a row of the history (one row per macro step, `offset` of each link its first column).
-    lagging(link): the link's values are older than its target's step, so extrapolation applies."""
+    lagging(link): the link's values are older than its target's step, so extrapolation applies.
+    slopes (None: no interpolation): shaped like the history, the rates given to the ramped links
+    (ramped(link): its source is a stepped FMU), as coupling.h describes."""
 
     def __init__(self, stages: Sequence[tuple[FMU, Sequence[Input]]], lagging: Callable[[Input], bool],
                  jacobi: bool, extrapolate: bool, weights: NDArray[np.float64], start_time: float,
-                 macro_step: float, history: NDArray[np.float64]):
-        if not (history.flags.c_contiguous and history.dtype == np.float64):
-            raise ValueError("the history must be a C-contiguous float64 array")
-        self._history = history  # the C side writes into it: kept alive with the loop
+                 macro_step: float, history: NDArray[np.float64], slopes: NDArray[np.float64] | None = None,
+                 ramped: Callable[[Input], bool] = lambda link: False):
+        for array in (history, slopes if slopes is not None else history):
+            if not (array.flags.c_contiguous and array.dtype == np.float64 and array.shape == history.shape):
+                raise ValueError("the history and the slopes must be C-contiguous float64 arrays of one shape")
+        if slopes is not None and extrapolate:
+            raise ValueError("interpolation and extrapolation exclude each other")
+        self._history, self._slopes = history, slopes  # the C side writes into them: kept alive with the loop
         self._scratch = np.zeros(history.shape[1])
+        self._orders = (ctypes.c_int * max(1, history.shape[1]))(*([1] * max(1, history.shape[1])))
         self._stage_fmus = [fmu for fmu, _ in stages]
         self._inputs = [link for _, links in stages for link in links]
         self._links = (_Link * len(self._inputs))()
@@ -94,11 +104,16 @@ class StepLoop:
                                            ctypes.addressof(link.source_refs),
                                            link.target.component, _address(link.target.dll, "fmi2SetReal"),
                                            ctypes.addressof(link.target_refs),
-                                           len(link.source_refs), link.offset, int(lagging(link)))
+                                           len(link.source_refs), link.offset, int(lagging(link)),
+                                           _address(link.source.dll, "fmi2GetRealOutputDerivatives"),
+                                           _address(link.target.dll, "fmi2SetRealInputDerivatives"),
+                                           int(slopes is not None and ramped(link)))
                 index += 1
         self._run = _Run(ctypes.addressof(self._stages), len(stages), ctypes.addressof(self._links),
                          int(jacobi), int(extrapolate), (ctypes.c_double * 2)(*weights), start_time, macro_step,
-                         history.ctypes.data, history.shape[1], self._scratch.ctypes.data)
+                         history.ctypes.data, history.shape[1], self._scratch.ctypes.data,
+                         int(slopes is not None), slopes.ctypes.data if slopes is not None else None,
+                         ctypes.addressof(self._orders))
         self._run_address = ctypes.addressof(self._run)
         library = _library()
         self._steps, self._read = library.coupling_steps, library.coupling_read
@@ -120,6 +135,6 @@ class StepLoop:
             fmu = self._stage_fmus[failure.stage]
         else:
             link = self._inputs[failure.link]
-            fmu = link.source if function == "fmi2GetReal" else link.target
+            fmu = link.source if function.startswith("fmi2Get") else link.target
         fmu.check(function, failure.status, self._run.start_time + failure.step * self._run.macro_step)
         raise AssertionError(f"the step loop reported status {failure.status} of {function}, which is no failure")

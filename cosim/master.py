@@ -10,7 +10,12 @@ reach the controller's first sample); then every FMU leaves it.
 
 Run: at each sample instant t_k the sampled components take their inputs (the newest outputs, all
 read before any of them steps) and step over the sample period, their outputs then held; the
-coupled components step every macro step, by Gauss-Seidel (default) or Jacobi. Between sample
+coupled components step every macro step, by Gauss-Seidel (default) or Jacobi. With interpolation
+= "derivatives" (FMI 2.0's higher-order coupling, first order) each coupled component's inputs
+from another coupled component are lines over the step instead of held values: for Gauss-Seidel the
+first to step gets the others' values and output derivatives at t (extrapolation), a later one the
+line from the values at t to those at t + h (continuous, piecewise linear); for Jacobi every one the
+extrapolation (fmus/common/coupling.h). Between sample
 instants and records the coupled components' exchanges and doSteps run in C (cosim.coupling), on
 buffers allocated once; the records go into a preallocated NumPy array at the output interval.
 """
@@ -39,6 +44,7 @@ from .trajectory import PLAN_FILE, write_plan
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 ALGORITHMS = ("gauss-seidel", "jacobi")
+INTERPOLATIONS = ("none", "derivatives")
 EXTRAPOLATION_WEIGHTS = np.array([-0.5, 1.5])  # on the values at t - h and t: the value at t + h/2
 
 
@@ -62,6 +68,7 @@ class Settings:
     output_interval: float = 0.01  # s
     extrapolation: bool = False  # the lagging coupling inputs extrapolated half a step ahead (see _lagging)
     tolerance: float = 1e-8  # the monolithic reference's relative tolerance (cosim.monolithic)
+    interpolation: str = "none"  # "derivatives": the coupled inputs ramp over the step (module docstring)
 
 
 class UnpackedFMUs(Protocol):
@@ -212,6 +219,10 @@ class CoSimulation:
         temporary directory of this simulation, removed by free())."""
         if settings.algorithm not in self.algorithms:
             raise ValueError(f"algorithm {settings.algorithm!r} is not one of {', '.join(self.algorithms)}")
+        if settings.interpolation not in INTERPOLATIONS:
+            raise ValueError(f"interpolation {settings.interpolation!r} is not one of {', '.join(INTERPOLATIONS)}")
+        if settings.interpolation != "none" and settings.extrapolation:
+            raise ValueError("interpolation = \"derivatives\" and extrapolation exclude each other: choose one")
         self.system, self.plan, self.settings = system, plan, settings
         self.parameters = resolve_parameters(system, parameters or {})  # per component, as set
         self.initial_pose: dict[str, dict[str, float]] = collections.defaultdict(dict)  # from the plan
@@ -229,6 +240,7 @@ class CoSimulation:
                                                   self.model_exchange and c.name in system.coupled)
             self._initialize()
             self._links = self._make_links()
+            self._check_interpolation()
         except BaseException:
             self.free()
             raise
@@ -294,6 +306,29 @@ class CoSimulation:
         raise RuntimeError(f"{self.system.path}: the initialization does not settle: connections keep changing "
                            "values (an algebraic loop at initialization?)")
 
+    def _check_interpolation(self) -> None:
+        """With interpolation, every coupled component that takes a ramped input must interpolate
+        its inputs, and every one that gives one its output derivatives (its model description)."""
+        if self.settings.interpolation == "none" or self.model_exchange:
+            return
+        for name in self.system.coupled:
+            for link in self._links[name]:
+                if not self._ramped(link):
+                    continue
+                source = link.source.description.coSimulation
+                target = link.target.description.coSimulation
+                if not target.canInterpolateInputs:
+                    raise ParameterError(f"interpolation = \"derivatives\": {link.target.name} cannot interpolate "
+                                         "its inputs (canInterpolateInputs=\"false\")")
+                if (self.settings.algorithm == "jacobi" or self._lagging(link, False)) and \
+                        (source.maxOutputDerivativeOrder or 0) < 1:
+                    raise ParameterError(f"interpolation = \"derivatives\": {link.source.name} gives no output "
+                                         "derivatives (maxOutputDerivativeOrder=\"0\")")
+
+    def _ramped(self, link: Link) -> bool:
+        """Whether the link's values ramp over the step (interpolation): its source is coupled too."""
+        return self.settings.interpolation == "derivatives" and link.source.name in self.system.coupled
+
     def _make_links(self) -> dict[str, list[Link]]:
         """Per target component, its run-time inputs grouped by source component."""
         grouped: dict[tuple[str, str], list] = collections.defaultdict(list)
@@ -330,11 +365,12 @@ class CoSimulation:
             link.offset = width
             width += len(link.values)
         history = np.zeros((steps + 1, width))
+        slopes = np.zeros((steps + 1, width)) if settings.interpolation == "derivatives" else None
         jacobi = settings.algorithm == "jacobi"
         extrapolate = settings.extrapolation
         loop = StepLoop([(self.instances[name], self._links[name]) for name in coupled_names],
                         lambda link: self._lagging(link, jacobi), jacobi, extrapolate, EXTRAPOLATION_WEIGHTS,
-                        t0, h, history)
+                        t0, h, history, slopes, self._ramped)
         started = time.perf_counter()
         row = 0
         k = 0
@@ -369,7 +405,7 @@ class CoSimulation:
             offset += len(names)
         jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
         names = [n for link in coupled for n in link.names]
-        mismatch = self._interface_energy(history, names, jacobi, extrapolate) * h
+        mismatch = self._interface_energy(history, slopes, names, jacobi, extrapolate, h) * h
         return RunResult(times[:row], columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
                          self.parameters)
 
@@ -382,29 +418,33 @@ class CoSimulation:
         source = link.source.name
         return source in order and (jacobi or order.index(source) > order.index(link.target.name))
 
-    def _interface_energy(self, history: NDArray[np.float64], names: list[str], jacobi: bool,
-                          extrapolate: bool) -> float:
+    def _interface_energy(self, history: NDArray[np.float64], slopes: NDArray[np.float64] | None,
+                          names: list[str], jacobi: bool, extrapolate: bool, h: float) -> float:
         """Sum over the macro steps of the power the effort's source gives (its effort at its step's
         end times the flow it was given) minus the power the flow's source receives (the effort it
         was given times its flow at its step's end), in W; times the step it is the energy mismatch.
-        Row k of the history holds what was given at step k: an output taken after its source's
-        step k (Gauss-Seidel, the source stepping first) is that source's value at its step's end,
-        otherwise row k + 1 is."""
+        What was given is its mean over the step: a held value, or a ramp's value at the step's
+        middle. Row k of the history holds what was given at step k: an output taken after its
+        source's step k (Gauss-Seidel, the source stepping first) is that source's value at its
+        step's end, otherwise row k + 1 is; with interpolation row k is every ramped input's value at
+        the step's start (fmus/common/coupling.h), so row k + 1 is its source's at the step's end."""
         order = self.system.coupled
 
-        def column(connection) -> NDArray[np.float64]:
-            return history[:, names.index(f"{connection.end_component}.{connection.end_variable}")]
+        def index(connection) -> int:
+            return names.index(f"{connection.end_component}.{connection.end_variable}")
 
         def at_end(connection) -> NDArray[np.float64]:
-            x = column(connection)
+            x = history[:, index(connection)]
             first = not jacobi and order.index(connection.start_component) < order.index(connection.end_component)
-            return x[:-1] if first else x[1:]
+            return x[:-1] if first and slopes is None else x[1:]  # a port joins coupled components: ramped
 
         def given(connection) -> NDArray[np.float64]:
-            x = column(connection)
+            x = history[:, index(connection)]
             lagging = jacobi or order.index(connection.start_component) > order.index(connection.end_component)
             if extrapolate and lagging:  # what the step loop gives from row 1 on
                 x = np.concatenate([x[:1], EXTRAPOLATION_WEIGHTS[0] * x[:-1] + EXTRAPOLATION_WEIGHTS[1] * x[1:]])
+            if slopes is not None:
+                x = x + 0.5 * h * slopes[:, index(connection)]
             return x[:-1]
 
         ports = self.system.ports

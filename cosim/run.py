@@ -133,6 +133,7 @@ def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, p
         "settings": {"macro_step_s": result.settings.macro_step, "algorithm": result.settings.algorithm,
                      "output_interval_s": result.settings.output_interval,
                      "extrapolation": result.settings.extrapolation, "tolerance": result.settings.tolerance,
+                     "interpolation": result.settings.interpolation,
                      "plan_sample_time_s": scenario.plan.sample_time,
                      "tele_length_m": scenario.plan.tele_length, "pitch": scenario.plan.pitch_mode},
         "parameters": parameters,
@@ -144,7 +145,8 @@ def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[st
     """Co-simulate the plan with the scenario's [run] settings and the given FMU parameters
     (unpacked: FMUs unpacked already, see cosim.master.CoSimulation)."""
     run = scenario.run
-    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance)
+    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance,
+                        run.interpolation)
     if run.algorithm == ALGORITHM:
         simulation: CoSimulation = Monolithic(system, plan, settings, parameters, unpacked)
     else:

@@ -61,6 +61,8 @@ RUN = Table({
     "algorithm": Text(choices=("gauss-seidel", "jacobi", "monolithic"), required=False, default="gauss-seidel"),
     "output_interval_s": Number("s", lo=0.0, lo_open=True, hi=10.0, required=False, default=0.01),
     "extrapolation": Text(choices=("none", "linear"), required=False, default="none"),
+    # FMI 2.0's higher-order coupling: the coupled inputs ramp over the macro step (cosim.master)
+    "interpolation": Text(choices=("none", "derivatives"), required=False, default="none"),
     # the monolithic reference's relative tolerance (cosim.monolithic)
     "tolerance": Number("1", lo=1e-14, hi=1e-3, required=False, default=1e-8),
 }, required=False)
@@ -124,6 +126,7 @@ class RunSpec:
     output_interval: float  # s
     extrapolation: bool
     tolerance: float = 1e-8  # relative, for algorithm = "monolithic"
+    interpolation: str = "none"  # "derivatives": FMI 2.0's input derivatives (cosim.master)
 
 
 @dataclass(frozen=True)
@@ -164,8 +167,13 @@ def load_scenario(path: str | Path) -> Scenario:
     if run["output_interval_s"] < run["macro_step_s"]:
         raise InputError(path, "run.output_interval_s", f"{run['output_interval_s']} s is shorter than the macro "
                          f"step run.macro_step_s = {run['macro_step_s']} s")
+    if run["interpolation"] != "none" and run["extrapolation"] != "none":
+        raise InputError(path, "run.interpolation", f"\"{run['interpolation']}\" and run.extrapolation = "
+                         f"\"{run['extrapolation']}\" exclude each other: set one of them to \"none\"")
+    if run["interpolation"] != "none" and run["algorithm"] == "monolithic":
+        raise InputError(path, "run.interpolation", "applies to the co-simulation, not to algorithm = \"monolithic\"")
     run_spec = RunSpec(run["macro_step_s"], run["algorithm"], run["output_interval_s"], run["extrapolation"] == "linear",
-                       run["tolerance"])
+                       run["tolerance"], run["interpolation"])
     return Scenario(path, name, data["scenario"]["description"], spec, run_spec, data["parameters"] or {})
 
 

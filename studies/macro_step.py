@@ -1,6 +1,6 @@
 """Is a scenario's coupling converged, and which coupling is best? Runs the scenario's co-simulation
 with several couplings (macro step, Gauss-Seidel order, Jacobi, linear extrapolation of the lagging
-inputs) and reports per phase the largest distance of each tip path from the monolithic reference
+inputs, FMI 2.0's input and output derivatives: interpolation = "derivatives") and reports per phase the largest distance of each tip path from the monolithic reference
 (cosim.monolithic: the same FMUs through Model Exchange as one ODE, CVODE), next to each run's own
 largest tip error (tracked phases outside soil contact, as `excavator run` reports it).
 
@@ -31,6 +31,7 @@ class Coupling:
     algorithm: str = "gauss-seidel"
     extrapolation: bool = False
     reversed_order: bool = False  # Gauss-Seidel with the system file's coupled order reversed
+    interpolation: str = "none"
 
 
 CASES = (
@@ -40,6 +41,11 @@ CASES = (
     Coupling("1 ms, linear", 1e-3, extrapolation=True),
     Coupling("1 ms, reversed", 1e-3, reversed_order=True),
     Coupling("1 ms, Jacobi", 1e-3, algorithm="jacobi"),
+    Coupling("1 ms, deriv.", 1e-3, interpolation="derivatives"),
+    Coupling("0.5 ms, deriv.", 5e-4, interpolation="derivatives"),
+    Coupling("0.25 ms, deriv.", 2.5e-4, interpolation="derivatives"),
+    Coupling("1 ms, rev. deriv.", 1e-3, reversed_order=True, interpolation="derivatives"),
+    Coupling("1 ms, Jac. deriv.", 1e-3, algorithm="jacobi", interpolation="derivatives"),
 )
 
 
@@ -50,10 +56,10 @@ def tip_path(job: tuple[Path, dict[str, float], Coupling | None, float]) -> tupl
     scenario = load_scenario(scenario_file)
     system = load_system()
     if coupling is None:
-        run = dataclasses.replace(scenario.run, algorithm=ALGORITHM, tolerance=tolerance)
+        run = dataclasses.replace(scenario.run, algorithm=ALGORITHM, tolerance=tolerance, interpolation="none")
     else:
         run = dataclasses.replace(scenario.run, macro_step=coupling.macro_step, algorithm=coupling.algorithm,
-                                  extrapolation=coupling.extrapolation)
+                                  extrapolation=coupling.extrapolation, interpolation=coupling.interpolation)
         if coupling.reversed_order:
             system = dataclasses.replace(system, coupled=tuple(reversed(system.coupled)))
     scenario = dataclasses.replace(scenario, run=run)
@@ -84,15 +90,15 @@ def main() -> None:
         (time, reference, reference_error, reference_wall), *runs = list(pool.map(tip_path, jobs))
     print(f"{args.scenario.name}: largest tip distance from the monolithic reference (rtol {args.tolerance:g}, "
           f"{reference_wall:.1f} s; its own largest tip error {reference_error:.1f} mm) [mm]")
-    print(f"  {'phase':<24}" + "".join(f"{c.label:>16}" for c in CASES))
+    print(f"  {'phase':<24}" + "".join(f"{c.label:>18}" for c in CASES))
     distances = [np.linalg.norm(np.column_stack([np.interp(time, t, tip[:, i]) for i in range(3)]) - reference,
                                 axis=1) * 1e3 for t, tip, _, _ in runs]
     for i, name in enumerate(plan.phase_names):
         inside = (time > plan.keypoint_times[i]) & (time <= plan.keypoint_times[i + 1])
-        print(f"  {name:<24}" + "".join(f"{d[inside].max():>16.3f}" for d in distances))
-    print(f"  {'whole run':<24}" + "".join(f"{d.max():>16.3f}" for d in distances))
-    print(f"  {'largest tip error [mm]':<24}" + "".join(f"{error:>16.1f}" for _, _, error, _ in runs))
-    print(f"  {'wall time [s]':<24}" + "".join(f"{wall:>16.2f}" for _, _, _, wall in runs))
+        print(f"  {name:<24}" + "".join(f"{d[inside].max():>18.4f}" for d in distances))
+    print(f"  {'whole run':<24}" + "".join(f"{d.max():>18.4f}" for d in distances))
+    print(f"  {'largest tip error [mm]':<24}" + "".join(f"{error:>18.1f}" for _, _, error, _ in runs))
+    print(f"  {'wall time [s]':<24}" + "".join(f"{wall:>18.2f}" for _, _, _, wall in runs))
 
 
 if __name__ == "__main__":

@@ -124,9 +124,28 @@ def test_interface_energy_mismatch_is_small(system, short_leveling, algorithm):
     assert abs(extrapolated.interface_energy_mismatch) < 0.6 * abs(held.interface_energy_mismatch)
 
 
-def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) -> dict[str, float]:
+def test_interpolation_by_derivatives_lessens_the_interface_energy_mismatch(system, short_leveling):
+    """FMI 2.0's input and output derivatives (interpolation = "derivatives"), counted with the mean
+    of each ramp over the step: the mismatch is under 0.6 of the held inputs' (measured 0.41 against
+    0.88 J for Gauss-Seidel at 1 ms, as 0.22 J at 0.25 ms held)."""
+    held = run(system, short_leveling)
+    interpolated = run(system, short_leveling, Settings(interpolation="derivatives"))
+    assert 0.0 < abs(interpolated.interface_energy_mismatch) < 0.6 * abs(held.interface_energy_mismatch)
+
+
+def test_interpolation_and_extrapolation_exclude_each_other(system, short_leveling):
+    with pytest.raises(ValueError, match="exclude each other"):
+        CoSimulation(system, short_leveling, Settings(interpolation="derivatives", extrapolation=True), NO_SOIL)
+    with pytest.raises(ValueError, match="interpolation 'cubic' is not one of none, derivatives"):
+        CoSimulation(system, short_leveling, Settings(interpolation="cubic"), NO_SOIL)
+
+
+def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool,
+               interpolation: bool = False) -> dict[str, float]:
     """The master's scheme written out one value and one FMI call at a time, after the docstrings
-    of cosim.master and the roles of the system file: the outputs of every FMU at the plan's end."""
+    of cosim.master and the roles of the system file: the outputs of every FMU at the plan's end.
+    interpolation: every input from a coupled component gets a rate, its source's output
+    derivative when the source steps later (or Jacobi), else (u(t + h) - u(t)) / h."""
     system, instances = simulation.system, simulation.instances
     connections = [c for c in system.connections if not c.at_initialization]
     inputs = {name: [c for c in connections if c.end_component == name] for name in instances}
@@ -147,10 +166,27 @@ def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) ->
     def lagging(c) -> bool:  # older than the target's step
         return c.start_component in order and (jacobi or order.index(c.start_component) > order.index(c.end_component))
 
+    def output_derivative(c) -> float:
+        x, one = (ctypes.c_double * 1)(), (ctypes.c_int * 1)(1)
+        source = instances[c.start_component]
+        assert source.dll.fmi2GetRealOutputDerivatives(ctypes.c_void_p(source.component),
+                                                       ref(c.start_component, c.start_variable),
+                                                       ctypes.c_size_t(1), one, x) == 0
+        return x[0]
+
+    def give_rate(c, rate: float) -> None:
+        target, one = instances[c.end_component], (ctypes.c_int * 1)(1)
+        assert target.dll.fmi2SetRealInputDerivatives(ctypes.c_void_p(target.component),
+                                                      ref(c.end_component, c.end_variable), ctypes.c_size_t(1),
+                                                      one, (ctypes.c_double * 1)(rate)) == 0
+
     h, multiple = simulation.settings.macro_step, simulation.sample_multiple
     plan = simulation.plan
     t0, steps = float(plan.time[0]), int(round((plan.time[-1] - plan.time[0]) / h))
     previous: dict[tuple[str, str], float] = {}
+    # the values at t of the ramped inputs whose sources step first: at the start, their outputs
+    at_start = {(c.end_component, c.end_variable): value(c) for name in order for c in inputs[name]
+                if interpolation and c.start_component in order and not lagging(c)}
     for k in range(steps):
         t = t0 + k * h
         if k % multiple == 0:
@@ -160,16 +196,27 @@ def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) ->
             for name in system.sampled:
                 assert instances[name].slave.do_step(t, multiple * h) == 0
         both = [c for name in order for c in inputs[name]]
+        ramped = [c for c in both if interpolation and c.start_component in order]
         read = {(c.end_component, c.end_variable): value(c) for c in both} if jacobi else {}
+        rates = {(c.end_component, c.end_variable): output_derivative(c) for c in ramped} if jacobi else {}
         for name in order:
             if not jacobi:  # after the components before it have stepped
                 read.update({(c.end_component, c.end_variable): value(c) for c in inputs[name]})
+                rates.update({(c.end_component, c.end_variable): output_derivative(c) for c in inputs[name]
+                              if c in ramped and lagging(c)})
             for c in inputs[name]:
                 key = (c.end_component, c.end_variable)
                 x = read[key]
                 if extrapolation and lagging(c) and k >= 1:
                     x = EXTRAPOLATION_WEIGHTS[0] * previous[key] + EXTRAPOLATION_WEIGHTS[1] * x
+                if interpolation and c.start_component in order and not lagging(c):
+                    give(c, at_start[key])
+                    give_rate(c, (x - at_start[key]) / h)
+                    at_start[key] = x
+                    continue
                 give(c, x)
+                if interpolation and c.start_component in order:
+                    give_rate(c, rates[key])
             assert instances[name].slave.do_step(t, h) == 0
         previous = read
     out = (ctypes.c_double * 1)()
@@ -182,19 +229,21 @@ def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool) ->
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("extrapolation", [False, True])
-def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, extrapolation):
+@pytest.mark.parametrize("extrapolation, interpolation", [(False, False), (True, False), (False, True)],
+                         ids=["held", "extrapolated", "derivatives"])
+def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, extrapolation, interpolation):
     """The master's step loop (in C) ends 1 s of the leveling in exactly the state that the same
     scheme written out with FMPy's list calls reaches, to the last bit."""
     start = short_leveling.tip[0, :3]
     scenario = load_scenario(LEVELING)
     points = (KeyPoint(0.0, start, None), KeyPoint(1.0, start + np.array([-0.15, 0.0, 0.0]), None))
     plan = plan_path(dataclasses.replace(scenario.plan, keypoints=points), "one second", kin.default())
-    settings = Settings(algorithm=algorithm, extrapolation=extrapolation)
+    settings = Settings(algorithm=algorithm, extrapolation=extrapolation,
+                        interpolation="derivatives" if interpolation else "none")
     master = run(system, plan, settings)
     simulation = CoSimulation(system, plan, settings, NO_SOIL)
     try:
-        plain = plain_loop(simulation, algorithm, extrapolation)
+        plain = plain_loop(simulation, algorithm, extrapolation, interpolation)
     finally:
         simulation.free()
     assert master.time[-1] == pytest.approx(1.0)

@@ -11,22 +11,46 @@ static int fail(coupling_run *run, long k, int status, coupling_function functio
     return status;
 }
 
-/* Every input link of the stage: the source's outputs into row k. */
+/* A ramped link whose source has stepped already: its values at t + h (Gauss-Seidel). */
+static int ramped_ahead(const coupling_run *run, const coupling_link *link)
+{
+    return run->interpolate && link->ramped && !link->lagging;
+}
+
+/* Every input link of the stage: the source's outputs into row k; for ramped links their rates into
+ * slopes row k, and for those read at t + h the values into row k + 1, where the next step starts. */
 static int read_inputs(coupling_run *run, size_t s, long k, double *row)
 {
     const coupling_stage *stage = &run->stages[s];
     for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
         const coupling_link *link = &run->links[i];
-        int status = (int)link->get(link->source, link->source_refs, link->count, row + link->column);
+        double *values = row + link->column, *slopes = run->slopes + (values - run->history);
+        double *read = ramped_ahead(run, link) ? run->scratch + link->column : values;
+        int status = (int)link->get(link->source, link->source_refs, link->count, read);
         if (status > fmi2Warning) {
             return fail(run, k, status, COUPLING_GET_REAL, s, i);
+        }
+        if (!run->interpolate || !link->ramped) {
+            continue;
+        }
+        if (link->lagging) {
+            status = (int)link->get_derivatives(link->source, link->source_refs, link->count, run->orders, slopes);
+            if (status > fmi2Warning) {
+                return fail(run, k, status, COUPLING_GET_DERIVATIVES, s, i);
+            }
+        } else {
+            for (size_t j = 0; j < link->count; ++j) {
+                slopes[j] = (read[j] - values[j]) / run->macro_step;
+                values[j + run->width] = read[j];
+            }
         }
     }
     return 0;
 }
 
 /* Every input link of the stage, from row k; a lagging link half a step ahead when asked, on the
- * line through rows k - 1 and k (the input's mean over the step to come). */
+ * line through rows k - 1 and k (the input's mean over the step to come); a ramped link with its
+ * rates when asked. */
 static int write_inputs(coupling_run *run, size_t s, long k, const double *row)
 {
     const coupling_stage *stage = &run->stages[s];
@@ -45,6 +69,32 @@ static int write_inputs(coupling_run *run, size_t s, long k, const double *row)
         if (status > fmi2Warning) {
             return fail(run, k, status, COUPLING_SET_REAL, s, i);
         }
+        if (run->interpolate && link->ramped) {
+            const double *slopes = run->slopes + (row - run->history) + link->column;
+            status = (int)link->set_derivatives(link->target, link->target_refs, link->count, run->orders, slopes);
+            if (status > fmi2Warning) {
+                return fail(run, k, status, COUPLING_SET_DERIVATIVES, s, i);
+            }
+        }
+    }
+    return 0;
+}
+
+/* Row 0 of the ramped links whose sources step first: their values at the start. */
+static int read_start(coupling_run *run)
+{
+    for (size_t s = 0; s < run->stage_count; ++s) {
+        const coupling_stage *stage = &run->stages[s];
+        for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
+            const coupling_link *link = &run->links[i];
+            if (ramped_ahead(run, link)) {
+                int status = (int)link->get(link->source, link->source_refs, link->count,
+                                            run->history + link->column);
+                if (status > fmi2Warning) {
+                    return fail(run, 0, status, COUPLING_GET_REAL, s, i);
+                }
+            }
+        }
     }
     return 0;
 }
@@ -58,6 +108,12 @@ static int do_step(coupling_run *run, size_t s, long k, double t)
 
 int coupling_steps(coupling_run *run, long first, long last)
 {
+    if (first == 0 && first < last && run->interpolate) {
+        int status = read_start(run);
+        if (status) {
+            return status;
+        }
+    }
     for (long k = first; k < last; ++k) {
         double t = run->start_time + (double)k * run->macro_step;
         double *row = run->history + (size_t)k * run->width;
@@ -96,9 +152,13 @@ int coupling_read(coupling_run *run, long k)
 {
     double *row = run->history + (size_t)k * run->width;
     for (size_t s = 0; s < run->stage_count; ++s) {
-        int status = read_inputs(run, s, k, row);
-        if (status) {
-            return status;
+        const coupling_stage *stage = &run->stages[s];
+        for (size_t i = stage->first_link; i < stage->first_link + stage->link_count; ++i) {
+            const coupling_link *link = &run->links[i];
+            int status = (int)link->get(link->source, link->source_refs, link->count, row + link->column);
+            if (status > fmi2Warning) {
+                return fail(run, k, status, COUPLING_GET_REAL, s, i);
+            }
         }
     }
     return 0;

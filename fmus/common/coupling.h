@@ -5,6 +5,15 @@
  *
  * Every value given to a coupled FMU is first written to the run's history (one row per macro step),
  * from which the master derives the coupling jumps and the interface's energy after the run.
+ *
+ * Interpolation (FMI 2.0's higher-order coupling, first order): a ramped link gives its target,
+ * besides the values at the step's start t, their rates over the step (fmi2SetRealInputDerivatives),
+ * so the target's input is a line. A lagging link's rates are its source's output derivatives at t
+ * (fmi2GetRealOutputDerivatives): extrapolation. A link whose source has stepped already (Gauss-
+ * Seidel) gives the line from the values at t to those at t + h, rate (u(t + h) - u(t)) / h: the
+ * input is continuous and piecewise linear. History row k of a ramped link holds its values at t
+ * (for one whose source steps first: read at step k - 1, at step 0 from the start), slopes row k
+ * the rates given.
  */
 #ifndef COUPLING_H
 #define COUPLING_H
@@ -26,6 +35,9 @@ typedef struct {
     size_t count;
     size_t column; /* its first column in a history row */
     int lagging;   /* its values are older than the target's step: extrapolated when the run asks */
+    fmi2GetRealOutputDerivativesTYPE *get_derivatives; /* the source's, for a lagging ramped link */
+    fmi2SetRealInputDerivativesTYPE *set_derivatives;  /* the target's, for a ramped link */
+    int ramped;    /* interpolated when the run asks: its source is a coupled FMU */
 } coupling_link;
 
 /* A coupled FMU with its input links, links[first_link .. first_link + link_count - 1]. */
@@ -35,7 +47,13 @@ typedef struct {
     size_t first_link, link_count;
 } coupling_stage;
 
-typedef enum { COUPLING_GET_REAL = 0, COUPLING_SET_REAL = 1, COUPLING_DO_STEP = 2 } coupling_function;
+typedef enum {
+    COUPLING_GET_REAL = 0,
+    COUPLING_SET_REAL = 1,
+    COUPLING_DO_STEP = 2,
+    COUPLING_GET_DERIVATIVES = 3,
+    COUPLING_SET_DERIVATIVES = 4
+} coupling_function;
 
 /* The call that returned fmi2Discard or worse. */
 typedef struct {
@@ -43,7 +61,7 @@ typedef struct {
     int status;
     int function; /* coupling_function */
     int stage;    /* the stage being stepped */
-    int link;     /* for COUPLING_GET_REAL and COUPLING_SET_REAL, the link's index into links[] */
+    int link;     /* for the get and set functions, the link's index into links[] */
 } coupling_failure;
 
 typedef struct {
@@ -56,7 +74,10 @@ typedef struct {
     double start_time, macro_step; /* step k runs from start_time + k macro_step */
     double *history;               /* (steps + 1) rows of width values */
     size_t width;
-    double *scratch; /* width values: the extrapolated row */
+    double *scratch; /* width values: the extrapolated row, the values read at t + h of a ramped link */
+    int interpolate; /* ramped links get their rates (the header); excludes extrapolate */
+    double *slopes;  /* like history: the rates given at step k */
+    const fmi2Integer *orders; /* width ones: first derivatives */
     coupling_failure failure;
 } coupling_run;
 
