@@ -170,8 +170,6 @@ def load_scenario(path: str | Path) -> Scenario:
     if run["interpolation"] != "none" and run["extrapolation"] != "none":
         raise InputError(path, "run.interpolation", f"\"{run['interpolation']}\" and run.extrapolation = "
                          f"\"{run['extrapolation']}\" exclude each other: set one of them to \"none\"")
-    if run["interpolation"] != "none" and run["algorithm"] == "monolithic":
-        raise InputError(path, "run.interpolation", "applies to the co-simulation, not to algorithm = \"monolithic\"")
     run_spec = RunSpec(run["macro_step_s"], run["algorithm"], run["output_interval_s"], run["extrapolation"] == "linear",
                        run["tolerance"], run["interpolation"])
     return Scenario(path, name, data["scenario"]["description"], spec, run_spec, data["parameters"] or {})

@@ -134,7 +134,10 @@ def test_model_description_is_complete_and_honest(name):
         assert interface.get("providesDirectionalDerivative") == "false"
         assert "needsExecutionTool" not in interface.attrib
     assert cs.get("canHandleVariableCommunicationStepSize") == "true"
-    assert cs.get("canInterpolateInputs") == "false" and cs.get("maxOutputDerivativeOrder") == "0"
+    # first-order coupling where the models declare it (tests/test_higher_order_coupling.py)
+    coupled = name in ("Hydraulics", "Mechanics")
+    assert cs.get("canInterpolateInputs") == ("true" if coupled else "false")
+    assert cs.get("maxOutputDerivativeOrder") == ("1" if coupled else "0")
     experiment = root.find("DefaultExperiment")
     assert all(experiment.get(k) for k in ("startTime", "stopTime", "tolerance", "stepSize"))
     defined = {u.get("name") for u in root.find("UnitDefinitions")}

@@ -111,8 +111,9 @@ def test_excavator_run_reference(tmp_path):
     run, reference = read_csv(target / "timeseries.csv"), read_csv(target / "timeseries_reference.csv")
     distance = 1000.0 * np.sqrt(sum((run[f"mechanics.tip.{a}"] - reference[f"mechanics.tip.{a}"]) ** 2 for a in "xyz"))
     error = saved["cosim_error_mm"]
-    assert error["max"] == pytest.approx(np.max(distance), rel=1e-6, abs=1e-9)
-    assert error["rms"] == pytest.approx(np.sqrt(np.mean(distance ** 2)), rel=1e-6, abs=1e-9)
+    csv_digits = 2e-8  # mm: the time series' 12 significant digits of a tip 7 m out, in both files
+    assert error["max"] == pytest.approx(np.max(distance), rel=1e-6, abs=csv_digits)
+    assert error["rms"] == pytest.approx(np.sqrt(np.mean(distance ** 2)), rel=1e-6, abs=csv_digits)
     assert set(error["per_phase"]) == {"line 1"} and error["per_phase"]["line 1"]["max"] == error["max"]
     assert 0.0 < error["max"] < 0.5
     ports = [n for n in run if re.fullmatch(r"hydraulics\.\w+\.p[AB]", n)]

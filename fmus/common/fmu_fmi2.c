@@ -1477,6 +1477,11 @@ static fmi2Status check_derivatives(fmu_instance *fi, const char *function, cons
                                     const fmi2Integer order[], const void *values)
 {
     size_t i;
+    if (count == 0) {
+        return fail(fi, "%s: not supported (%s)", function,
+                    strcmp(function, "fmi2SetRealInputDerivatives") == 0 ? "canInterpolateInputs=\"false\""
+                                                                          : "maxOutputDerivativeOrder=\"0\"");
+    }
     if (nvr > 0 && (vr == NULL || order == NULL || values == NULL)) {
         return fail(fi, "%s: vr[], order[] or value[] is NULL", function);
     }
