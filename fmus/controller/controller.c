@@ -17,7 +17,12 @@
  * r_k, rdot_k, rddot_k, rdddot_k, y_k the reference, its rate, acceleration and jerk, and the
  * measurement at t_k:
  *
- *  (1) e_k = r_k - y_k
+ *  (1) e_k = clamp(r_k, Lmin, Lmax) - clamp(y_k, Lmin, Lmax),  Lmax = Lmin + stroke
+ *      for a cylinder (min_length, stroke: the cylinder's; the swing has no stroke ends, e = r - y).
+ *      A reference at or beyond a stroke end asks for the stop, and a cylinder pressed into its
+ *      stop's compliance (y beyond Lmax) has reached it: without the clamp that error of a few
+ *      tenths of a mm pulled the telescope off its stop, the integral then pushed it back, and the
+ *      valve crossed its overlap every second or two, switching the LS line between its two sides.
  *  (2) d_k = a*d_{k-1} + (1 - a)*(y_k - y_{k-1})/Ts,  a = tf/(tf + Ts)
  *      the measured rate through the first-order filter tf*d' + d = y' (backward Euler; tf = 0 is
  *      the plain backward difference). On the measurement, not the error, so that a reference step
@@ -42,7 +47,14 @@
  *      source that adds no damping to the oil-spring/load mode; bleeding off flow in proportion to
  *      the load pressure's changes does, while the steady load pressure (holding, inertia during a
  *      long ramp) passes without effect. kpl = 0 disables it.
- *  (4) u_k = clamp(w(v_k), -1, 1), with the dead-band compensation
+ *  (4) u_k = clamp(w(g_k*v_k), -1, 1), with the stroke-end limit g_k, 1 away from the stops:
+ *          g = min(1, (2*Lmax - y_c - r_c)/band)   for v > 0 (towards Lmax),
+ *          g = min(1, (y_c + r_c - 2*Lmin)/band)   for v < 0 (towards Lmin),
+ *      y_c, r_c the clamped measurement and reference of (1), band = stroke_end_band (0: g = 1).
+ *      As the reference comes to a stroke end and the cylinder reaches it, the push into the stop
+ *      fades to zero over the last band: the stop holds the cylinder and the valve closes inside
+ *      its overlap instead of feeding a standing cylinder (and the LS line) at the overlap edge.
+ *      Continuous in r and y; g = 1 wherever r_c or y_c is a band or more from the end. The dead-band compensation:
  *          w(v) = sign(v)*(s + (1 - s)*|v|)        for |v| >= b,
  *          w(v) = v*(s + (1 - s)*b)/b              for |v| < b   (b > 0; b = 0: w(0) = 0)
  *      The valve spool opens nothing for |u| <= s (spool_overlap, the hydraulics' machine.toml
@@ -51,8 +63,10 @@
  *      -s to +s: round-off in the measurement (a derivative of 1e-14) would otherwise toggle the
  *      command between -s and +s at rest.
  *  (5) I_{k+1} = I_k + Ts*e_k, except when the command is saturated and the error would drive it
- *      further (v_k > 1 and e_k > 0, or v_k < -1 and e_k < 0): then I_{k+1} = I_k (anti-windup by
- *      conditional integration).
+ *      further (v_k > 1 and e_k > 0, or v_k < -1 and e_k < 0), or when the stroke-end limit holds
+ *      the push back and the error would push further into that stop (g_k < 1 for v_k > 0 and
+ *      e_k > 0, or for v_k < 0 and e_k < 0): then I_{k+1} = I_k (anti-windup by conditional
+ *      integration; the integral does not wind against a stop).
  *  (6) u_k is held on [t_k, t_{k+1}): in Co-Simulation the command read after fmi2DoStep(t_k, h)
  *      is u_k, and the command read at a communication point t_{k+1} (after a step that ends there)
  *      is still u_k, sample k + 1 being taken at the start of the step from t_{k+1}.
@@ -90,6 +104,8 @@ typedef struct {
     /* parameters */
     double ap, bp, cp, ai, ci, ad, kff, tf, kff_negative_ratio, kpl, tpl, kff_acceleration, kff_jerk;
     double bore, rod;         /* m: the cylinder's piston and rod diameters (unused by the swing) */
+    double min_length, stroke; /* m: the cylinder's Lmin and Lmax - Lmin (unused by the swing) */
+    double low, high;         /* Lmin and Lmax at initialization; -inf and inf for the swing */
     double area_ratio;        /* alpha, from bore and rod at initialization */
     /* discrete states */
     double integral;          /* I_k */
@@ -103,6 +119,7 @@ typedef struct {
     double sample_time;        /* Ts */
     double spool_overlap;      /* s */
     double spool_overlap_ramp; /* b */
+    double stroke_end_band;    /* band of (4)'s stroke-end limit */
     channel channels[CHANNEL_COUNT];
     double first_sample_time; /* t_0 */
     long sample_index;        /* k of the last sample taken */
@@ -133,11 +150,29 @@ static double clamp_to_unit(double u)
     return u > 1.0 ? 1.0 : u < -1.0 ? -1.0 : u;
 }
 
+static double clamp_to(double x, double low, double high)
+{
+    return x > high ? high : x < low ? low : x;
+}
+
+/* (4) g: how much of a push towards a stroke end passes, from the clamped reference and measurement. */
+static double stroke_end_limit(double v, double reference, double measured, double low, double high, double band)
+{
+    const double room = v > 0.0 ? (high - measured) + (high - reference) : (measured - low) + (reference - low);
+    if (!(band > 0.0) || room >= band) {
+        return 1.0; /* also the swing: an infinite room */
+    }
+    return room / band;
+}
+
 /* One sample of one loop: steps (1) to (5) of the header. */
 static void sample(channel *ch, const controller *c)
 {
     const double sample_time = c->sample_time;
-    const double error = ch->reference - ch->measured;
+    const double low = ch->low, high = ch->high;
+    const double reference = clamp_to(ch->reference, low, high);
+    const double measured = clamp_to(ch->measured, low, high);
+    const double error = reference - measured;
     const double lag = ch->tf / (ch->tf + sample_time);
     const double kp = ch->ap + ch->bp * (1.0 - sech(ch->cp * error));
     const double ki = ch->ai * sech(ch->ci * error);
@@ -146,14 +181,16 @@ static void sample(channel *ch, const controller *c)
     const double planned = ch->reference_rate + ch->kff_acceleration * ch->reference_acceleration
                            + ch->kff_jerk * ch->reference_jerk;
     const double feedforward = ch->kff * (planned < 0.0 ? ch->kff_negative_ratio : 1.0) * planned;
-    double unsaturated;
+    double unsaturated, limit;
     int winding_up;
     ch->rate_estimate = lag * ch->rate_estimate + (1.0 - lag) * (ch->measured - ch->previous_measured) / sample_time;
     ch->pressure_highpass = highpass * (ch->pressure_highpass + load_pressure - ch->previous_load_pressure);
     unsaturated = kp * error + ki * ch->integral - ch->ad * ch->rate_estimate + feedforward
                   - ch->kpl * ch->pressure_highpass;
-    ch->command = clamp_to_unit(compensate_dead_band(unsaturated, c->spool_overlap, c->spool_overlap_ramp));
-    winding_up = (unsaturated > 1.0 && error > 0.0) || (unsaturated < -1.0 && error < 0.0);
+    limit = stroke_end_limit(unsaturated, reference, measured, low, high, c->stroke_end_band);
+    ch->command = clamp_to_unit(compensate_dead_band(limit * unsaturated, c->spool_overlap, c->spool_overlap_ramp));
+    winding_up = (unsaturated > 1.0 && error > 0.0) || (unsaturated < -1.0 && error < 0.0)
+                 || (limit < 1.0 && unsaturated * error > 0.0);
     if (!winding_up) {
         ch->integral += sample_time * error;
     }
@@ -181,6 +218,8 @@ static double initialize(void *data, double start_time)
     for (i = 0; i < CHANNEL_COUNT; ++i) {
         channel *ch = &c->channels[i];
         ch->area_ratio = area_ratio(ch, i);
+        ch->low = i == SWING ? -HUGE_VAL : ch->min_length; /* the swing turns without stops */
+        ch->high = i == SWING ? HUGE_VAL : ch->min_length + ch->stroke;
         ch->integral = 0.0;
         ch->rate_estimate = 0.0;
         ch->previous_measured = ch->measured;
@@ -239,7 +278,11 @@ enum { VR_SAMPLE_TIME, VR_SPOOL_OVERLAP, VR_SPOOL_OVERLAP_RAMP, CONTROLLER_VARIA
 /* The cylinder channels' dimensions come after all channels, so that the others keep their references. */
 enum { BORE, ROD, CYLINDER_VARIABLE_COUNT };
 #define VR_CYLINDER(ch, variable) (VR(CHANNEL_COUNT, 0) + ((ch)-BOOM) * CYLINDER_VARIABLE_COUNT + (variable))
-#define VARIABLE_COUNT VR_CYLINDER(CHANNEL_COUNT, 0)
+/* Their stroke ends, then the stroke-end band, after those, for the same reason. */
+enum { MIN_LENGTH, STROKE, STROKE_VARIABLE_COUNT };
+#define VR_STROKE(ch, variable) (VR_CYLINDER(CHANNEL_COUNT, 0) + ((ch)-BOOM) * STROKE_VARIABLE_COUNT + (variable))
+#define VR_STROKE_END_BAND VR_STROKE(CHANNEL_COUNT, 0)
+#define VARIABLE_COUNT (VR_STROKE_END_BAND + 1)
 
 /* Units of a cylinder channel (position in m) and of the swing channel (position in rad). */
 #define M_POSITION "m"
@@ -363,6 +406,19 @@ enum { BORE, ROD, CYLINDER_VARIABLE_COUNT };
                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_ROD, FMU_AT_LEAST(0.0),   \
                                        MEMBER(ch, rod))
 
+/* A cylinder channel's stroke ends. CYLINDER: the machine.toml [cylinders] key in capitals. */
+#define STROKE_VARIABLES(ch, channel_name, CYLINDER)                                                \
+    [VR_STROKE(ch, MIN_LENGTH)] = DIMENSION(channel_name ".min_length",                             \
+                                            "pin-to-pin length fully retracted: a stroke end of (1) and (4) " \
+                                            "(match the hydraulics' " channel_name ".min_length)",  \
+                                            EXC_MACHINE_CYLINDERS_##CYLINDER##_LMIN, FMU_ABOVE(0.0), \
+                                            MEMBER(ch, min_length)),                                \
+    [VR_STROKE(ch, STROKE)] = DIMENSION(channel_name ".stroke",                                     \
+                                        "stroke: min_length + stroke is the other end (match the hydraulics' " \
+                                        channel_name ".stroke)",                                    \
+                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_STROKE, FMU_ABOVE(0.0),  \
+                                        MEMBER(ch, stroke))
+
 static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_SAMPLE_TIME] = {.name = "sample_time",
                         .description = "sample period of all loops; each sample is a time event",
@@ -397,6 +453,15 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     CYLINDER_VARIABLES(ARM, "arm", ARM),
     CYLINDER_VARIABLES(TELE, "tele", TELE),
     CYLINDER_VARIABLES(BUCKET, "bucket", BUCKET),
+    STROKE_VARIABLES(BOOM, "boom", BOOM),
+    STROKE_VARIABLES(ARM, "arm", ARM),
+    STROKE_VARIABLES(TELE, "tele", TELE),
+    STROKE_VARIABLES(BUCKET, "bucket", BUCKET),
+    [VR_STROKE_END_BAND] = TUNABLE("stroke_end_band",
+                                   "a push towards a stroke end the reference is at fades to zero over this "
+                                   "last length of the cylinder's travel; 0: no stroke-end limit",
+                                   "m", EXC_MACHINE_CONTROLLER_STROKE_END_BAND, FMU_AT_LEAST(0.0),
+                                   offsetof(controller, stroke_end_band)),
 };
 
 static const char *const channel_names[CHANNEL_COUNT] = {"swing", "boom", "arm", "tele", "bucket"};
@@ -426,7 +491,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(controller),
-    .data_version = 4,
+    .data_version = 5,
     .default_experiment = {.start_time = 0.0,
                            .stop_time = 10.0,
                            .tolerance = 1e-6,
