@@ -25,6 +25,7 @@ MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding
 SAMPLE_TIME = MACHINE["controller"]["sample_time"]
 OVERLAP = MACHINE["hydraulics"]["spool_overlap"]
 RAMP = MACHINE["controller"]["spool_overlap_ramp"]
+END_BAND = MACHINE["controller"]["stroke_end_band"]
 MACRO_STEP = 1e-3
 TOL = 1e-12
 TANK = MACHINE["hydraulics"]["tank_pressure_bar"] * 1e5
@@ -47,6 +48,14 @@ def mid_stroke(cylinder: str) -> float:
     return c["Lmin"] + 0.5 * c["stroke"]
 
 
+def stroke_ends(channel: str) -> tuple[float, float]:
+    """(Lmin, Lmax) of a cylinder; the swing has none."""
+    if channel == "swing":
+        return -math.inf, math.inf
+    c = MACHINE["cylinders"][channel]
+    return c["Lmin"], c["Lmin"] + c["stroke"]
+
+
 # ---- the law, recomputed from its documentation in controller.c ------------------------------
 
 def sech(x: float) -> float:
@@ -63,8 +72,10 @@ class Law:
     """The law one sample at a time: sample(r_k, rdot_k, y_k) -> u_k."""
 
     def __init__(self, gains: dict[str, float], sample_time: float = SAMPLE_TIME, overlap: float = OVERLAP,
-                 ramp: float = RAMP, alpha: float = 1.0):
+                 ramp: float = RAMP, alpha: float = 1.0, ends: tuple[float, float] = (-math.inf, math.inf),
+                 band: float = END_BAND):
         self.g, self.ts, self.overlap, self.ramp, self.alpha = gains, sample_time, overlap, ramp, alpha
+        self.ends, self.band = ends, band
         self.integral, self.rate, self.previous = 0.0, 0.0, None
         self.highpass, self.previous_load = 0.0, None
 
@@ -75,7 +86,9 @@ class Law:
         if self.previous is None:
             self.previous, self.previous_load = y, load                                  # y_{-1} = y_0, pL_{-1} = pL_0
         lag = g["tf"] / (g["tf"] + ts)
-        e = r - y                                                                         # (1)
+        low, high = self.ends
+        r_c, y_c = min(high, max(low, r)), min(high, max(low, y))
+        e = r_c - y_c                                                                     # (1)
         self.rate = lag * self.rate + (1.0 - lag) * (y - self.previous) / ts              # (2)
         planned = rdot + g["kff_acceleration"] * rddot + g["kff_jerk"] * rdddot
         self.highpass = g["tpl"] / (g["tpl"] + ts) * (self.highpass + load - self.previous_load)
@@ -83,8 +96,10 @@ class Law:
              + g["ai"] * sech(g["ci"] * e) * self.integral - g["ad"] * self.rate
              + g["kff"] * (g["kff_negative_ratio"] if planned < 0.0 else 1.0) * planned
              - g["kpl"] * self.highpass)                                                  # (3)
-        u = min(1.0, max(-1.0, compensated(v, self.overlap, self.ramp)))                 # (4)
-        if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0)):
+        room = (2.0 * high - y_c - r_c) if v > 0.0 else (y_c + r_c - 2.0 * low)
+        limit = room / self.band if self.band > 0.0 and room < self.band else 1.0
+        u = min(1.0, max(-1.0, compensated(limit * v, self.overlap, self.ramp)))         # (4)
+        if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0) or (limit < 1.0 and v * e > 0.0)):
             self.integral += ts * e                                                       # (5)
         self.previous, self.previous_load = y, load
         return u
@@ -103,7 +118,7 @@ def signal_law(gains: dict[str, float], channel: str, s: dict[str, np.ndarray]) 
     """The law over the signals of signals()."""
     return law(gains, s[f"{channel}.reference"], s[f"{channel}.reference_rate"], s[measured(channel)],
                s[f"{channel}.reference_acceleration"], s[f"{channel}.reference_jerk"],
-               s[f"{channel}.pA"], s[f"{channel}.pB"], alpha=area_ratio(channel))
+               s[f"{channel}.pA"], s[f"{channel}.pB"], alpha=area_ratio(channel), ends=stroke_ends(channel))
 
 
 def machine_gains(channel: str) -> dict[str, float]:
@@ -291,7 +306,8 @@ def test_dead_band_compensation_and_clamp(overlap, ramp, error):
     inst = Instance()
     proportional_only(inst, "tele")
     inst.set(spool_overlap=overlap, spool_overlap_ramp=ramp)
-    base = mid_stroke("tele")
+    base = 10.0  # references up to 5 m away: the stroke ends moved out of their reach, (1) is r - y
+    inst.set_named({"tele.min_length": 1.0, "tele.stroke": 18.0})
     u = one_sample(inst, "tele", reference=base + error, length=base)
     e = (base + error) - base  # the error in floating point, as the FMU sees it; v = ap*e = e
     if abs(e) >= ramp:
@@ -475,6 +491,36 @@ def test_anti_windup_stops_integration_while_saturated():
     ki = g["ai"] * sech(g["ci"] * 0.01)
     assert (g["ap"] + g["bp"] * (1 - sech(g["cp"] * 0.01))) * -0.01 + ki * 0.5 > 0.5
     inst.free()
+
+
+@pytest.mark.parametrize("end", ["retracted", "extended"])
+def test_a_cylinder_at_its_stroke_end_is_not_pushed_into_the_stop(end):
+    """The telescope's reference goes to a stroke end and the cylinder follows it into the stop's
+    compliance (0.3 mm, as in the dig cycle): the commands equal the recomputed law (1), (4), (5);
+    in the stop the valve closes (command 0, not the overlap edge) and the integral, which a
+    lagging approach wound up, does not grow while the push is held back."""
+    low, high = stroke_ends("tele")
+    sign, stop = (-1.0, low) if end == "retracted" else (1.0, high)
+    n = 400
+    t = SAMPLE_TIME * np.arange(n)
+    r = stop - sign * 0.02 * np.clip(1.0 - t / 0.5, 0.0, None)            # reaches the stop at 0.5 s
+    y = stop - sign * (0.02 * np.clip(1.0 - t / 0.7, 0.0, None) - 3e-4 * (t > 0.8))  # at 0.7 s, 0.3 mm in
+    inst = Instance()
+    inst.start(tele_reference=r[0], tele_length=y[0])
+    vr = inst.vr("tele.reference", "tele.length", "tele.command")
+    out = []
+    for k in range(n):
+        inst.fmu.setReal(vr[:2], [r[k], y[k]])
+        inst.fmu.doStep(t[k], SAMPLE_TIME)
+        out.append(inst.fmu.getReal(vr[2:])[0])
+    gains = gains_of(inst, "tele")
+    inst.free()
+    np.testing.assert_allclose(out, law(gains, r, np.zeros(n), y, ends=(low, high)), rtol=0, atol=TOL)
+    assert sign * out[100] > OVERLAP, "the lagging approach pushes towards the stop"
+    # the entry into the compliance leaves a decaying derivative term only (a pull, inside the overlap)
+    assert np.all(np.abs(np.asarray(out)[t > 0.9]) < 1e-3), "in the stop the valve closes"
+    without_limit = law(gains, r, np.zeros(n), y, ends=(low, high), band=0.0)
+    assert np.all(sign * without_limit[t > 0.9] > OVERLAP), "without the limit the integral holds the push"
 
 
 def test_closed_loop_step_response_with_an_ideal_valve():
