@@ -97,7 +97,7 @@ class Law:
              + g["kff"] * (g["kff_negative_ratio"] if planned < 0.0 else 1.0) * planned
              - g["kpl"] * self.highpass)                                                  # (3)
         room = (2.0 * high - y_c - r_c) if v > 0.0 else (y_c + r_c - 2.0 * low)
-        limit = room / self.band if self.band > 0.0 and room < self.band else 1.0
+        limit = 1.0 if room >= self.band and room > 0.0 else (room / self.band if room > 0.0 else 0.0)
         u = min(1.0, max(-1.0, compensated(limit * v, self.overlap, self.ramp)))         # (4)
         if not ((v > 1.0 and e > 0.0) or (v < -1.0 and e < 0.0) or (limit < 1.0 and v * e > 0.0)):
             self.integral += ts * e                                                       # (5)
@@ -519,8 +519,10 @@ def test_a_cylinder_at_its_stroke_end_is_not_pushed_into_the_stop(end):
     assert sign * out[100] > OVERLAP, "the lagging approach pushes towards the stop"
     # the entry into the compliance leaves a decaying derivative term only (a pull, inside the overlap)
     assert np.all(np.abs(np.asarray(out)[t > 0.9]) < 1e-3), "in the stop the valve closes"
-    without_limit = law(gains, r, np.zeros(n), y, ends=(low, high), band=0.0)
-    assert np.all(sign * without_limit[t > 0.9] > OVERLAP), "without the limit the integral holds the push"
+    stepper = Law(gains, ends=(low, high))
+    integral = [(stepper.sample(r_k, 0.0, y_k), stepper.integral)[1] for r_k, y_k in zip(r, y)]
+    assert sign * integral[100] > 0.0, "the approach wound the integral up"
+    assert np.all(np.asarray(integral)[t > 0.8] == integral[int(0.8 / SAMPLE_TIME)]), "held in the stop"
 
 
 def test_closed_loop_step_response_with_an_ideal_valve():

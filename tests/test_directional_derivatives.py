@@ -207,16 +207,27 @@ def test_mechanics_in_the_soil(mechanics, cycle):
 
 @pytest.mark.parametrize("cylinder, end", [("tele", "max"), ("bucket", "min")])
 def test_mechanics_at_an_end_stop(mechanics, cycle, cylinder, end):
-    """The telescope held past its stroke end, the bucket cylinder against its shortest length."""
+    """The telescope and the bucket cylinder at the cycle's state nearest their stroke end, the
+    joint turned so that the cylinder sits 0.5 mm inside its stop (the controller no longer pushes
+    them in: controller.c (4))."""
     length = cycle.columns[f"mechanics.{cylinder}.length"]
     i = int(np.argmax(length) if end == "max" else np.argmin(length))
     t = float(cycle.time[i])
-    check_mechanics(mechanics, cycle, t, f"{cylinder} at its {end} end at t = {t} s")
     inst = mechanics
     lmin = inst.get(f"geometry.cylinders.{cylinder}.Lmin")[0]
-    beyond = inst.get(f"{cylinder}.length")[0] - (lmin + inst.get(f"geometry.cylinders.{cylinder}.stroke")[0]) \
-        if end == "max" else lmin - inst.get(f"{cylinder}.length")[0]
-    assert beyond > 1e-4, "inside the stop, past the damping's onset"
+    stop = lmin + inst.get(f"geometry.cylinders.{cylinder}.stroke")[0] if end == "max" else lmin
+    target = stop + (5e-4 if end == "max" else -5e-4)
+    joint = {"tele": "a3", "bucket": "theta4"}[cylinder]
+    angle = float(cycle.columns[f"mechanics.joint.{joint}"][i])
+    state = mechanical_state(cycle, t)
+    for _ in range(3):  # Newton on the joint for the cylinder's length
+        inst.put_at(t, {**state, f"joint.{joint}": angle})
+        at = inst.get(f"{cylinder}.length")[0]
+        inst.put_at(t, {**state, f"joint.{joint}": angle + 1e-6})
+        angle += (target - at) / ((inst.get(f"{cylinder}.length")[0] - at) / 1e-6)
+    inst.put_at(t, {**state, f"joint.{joint}": angle})
+    assert inst.get(f"{cylinder}.length")[0] == pytest.approx(target, abs=1e-6), "inside the stop"
+    assert_agree(inst, f"{cylinder} 0.5 mm inside its {end} end at t = {t} s")
 
 
 def test_mechanics_accelerations_are_linear_in_the_forces(mechanics, cycle):

@@ -50,7 +50,9 @@
  *  (4) u_k = clamp(w(g_k*v_k), -1, 1), with the stroke-end limit g_k, 1 away from the stops:
  *          g = min(1, (2*Lmax - y_c - r_c)/band)   for v > 0 (towards Lmax),
  *          g = min(1, (y_c + r_c - 2*Lmin)/band)   for v < 0 (towards Lmin),
- *      y_c, r_c the clamped measurement and reference of (1), band = stroke_end_band (0: g = 1).
+ *      y_c, r_c the clamped measurement and reference of (1), band = stroke_end_band; g = 0 where
+ *      both are at that end (band = 0: g = 1 until then: the integral, which (1) no longer unwinds
+ *      in the stop, would otherwise hold the valve open into it).
  *      As the reference comes to a stroke end and the cylinder reaches it, the push into the stop
  *      fades to zero over the last band: the stop holds the cylinder and the valve closes inside
  *      its overlap instead of feeding a standing cylinder (and the LS line) at the overlap edge.
@@ -159,10 +161,10 @@ static double clamp_to(double x, double low, double high)
 static double stroke_end_limit(double v, double reference, double measured, double low, double high, double band)
 {
     const double room = v > 0.0 ? (high - measured) + (high - reference) : (measured - low) + (reference - low);
-    if (!(band > 0.0) || room >= band) {
+    if (room >= band && room > 0.0) {
         return 1.0; /* also the swing: an infinite room */
     }
-    return room / band;
+    return room > 0.0 ? room / band : 0.0; /* band 0: the push stops at the stop */
 }
 
 /* One sample of one loop: steps (1) to (5) of the header. */
@@ -459,7 +461,7 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     STROKE_VARIABLES(BUCKET, "bucket", BUCKET),
     [VR_STROKE_END_BAND] = TUNABLE("stroke_end_band",
                                    "a push towards a stroke end the reference is at fades to zero over this "
-                                   "last length of the cylinder's travel; 0: no stroke-end limit",
+                                   "last length of the cylinder's travel; 0: only at the stop",
                                    "m", EXC_MACHINE_CONTROLLER_STROKE_END_BAND, FMU_AT_LEAST(0.0),
                                    offsetof(controller, stroke_end_band)),
 };
