@@ -207,6 +207,38 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
     return resolved
 
 
+class Records:
+    """Every component's Real outputs at the record instants, into arrays allocated once for the run."""
+
+    def __init__(self, instances: dict[str, Instance], components: list[Component], rows: int):
+        self._instances = instances
+        self._names = {c.name: c.real_outputs() for c in components}
+        self._refs = {name: instances[name].references(names) for name, names in self._names.items()}
+        self._values = {name: (ctypes.c_double * len(names))() for name, names in self._names.items()}
+        self._table = np.empty((rows, sum(len(names) for names in self._names.values())))
+        self._times = np.empty(rows)
+        self._count = 0
+
+    def take(self, t: float) -> None:
+        offset = 0
+        for name, names in self._names.items():
+            self._instances[name].get(self._refs[name], self._values[name], t)
+            n = len(names)
+            self._table[self._count, offset:offset + n] = np.frombuffer(self._values[name], dtype=np.float64, count=n)
+            offset += n
+        self._times[self._count] = t
+        self._count += 1
+
+    def result(self) -> tuple[NDArray[np.float64], dict[str, NDArray[np.float64]]]:
+        """The record times, and a column per `<instance>.<variable>`."""
+        columns, offset = {}, 0
+        for name, names in self._names.items():
+            for i, variable in enumerate(names):
+                columns[f"{name}.{variable}"] = self._table[:self._count, offset + i]
+            offset += len(names)
+        return self._times[:self._count], columns
+
+
 class CoSimulation:
     """Set up once (the plan's first pose and the start the FMUs compute for it), then run()."""
 
@@ -351,12 +383,7 @@ class CoSimulation:
         multiple = self.sample_multiple
         sampled = [self.instances[name] for name in self.system.sampled]
         sampled_inputs = [link for name in self.system.sampled for link in self._links[name]]
-        recorded = {c.name: c.real_outputs() for c in self.system.components}
-        record_refs = {name: self.instances[name].references(names) for name, names in recorded.items()}
-        record_values = {name: (ctypes.c_double * len(names))() for name, names in recorded.items()}
-        rows = steps // every + 1
-        table = np.empty((rows, sum(len(v) for v in recorded.values())))
-        times = np.empty(rows)
+        records = Records(self.instances, self.system.components, steps // every + 1)
         # every value given to a coupled component at every macro step: the coupling jumps and the
         # interface's energy follow from it after the run, at no cost per step
         coupled = [link for name in coupled_names for link in self._links[name]]
@@ -372,14 +399,11 @@ class CoSimulation:
                         lambda link: self._lagging(link, jacobi), jacobi, extrapolate, EXTRAPOLATION_WEIGHTS,
                         t0, h, history, slopes, self._ramped)
         started = time.perf_counter()
-        row = 0
         k = 0
         while True:
             t = t0 + k * h
             if k % every == 0:
-                self._record(table, row, record_refs, record_values, t)
-                times[row] = t
-                row += 1
+                records.take(t)
                 if progress is not None:
                     progress((t - t0) / max(t_end - t0, 1e-12))
             if k == steps:
@@ -397,16 +421,11 @@ class CoSimulation:
             loop.steps(k, following)
             k = following
         wall = time.perf_counter() - started
-        columns = {}
-        offset = 0
-        for name, names in recorded.items():
-            for i, variable in enumerate(names):
-                columns[f"{name}.{variable}"] = table[:row, offset + i]
-            offset += len(names)
+        times, columns = records.result()
         jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
         names = [n for link in coupled for n in link.names]
         mismatch = self._interface_energy(history, slopes, names, jacobi, extrapolate, h) * h
-        return RunResult(times[:row], columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
+        return RunResult(times, columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
                          self.parameters)
 
     def _lagging(self, link: Link, jacobi: bool) -> bool:
@@ -455,14 +474,6 @@ class CoSimulation:
         target_effort = np.column_stack([given(p.effort) for p in ports])
         target_flow = np.column_stack([at_end(p.flow) for p in ports])
         return float(np.sum(source_effort * source_flow) - np.sum(target_effort * target_flow))
-
-    def _record(self, table, row, refs, values, t) -> None:
-        offset = 0
-        for name, instance in self.instances.items():
-            instance.get(refs[name], values[name], t)
-            n = len(refs[name])
-            table[row, offset:offset + n] = np.frombuffer(values[name], dtype=np.float64, count=n)
-            offset += n
 
     def free(self) -> None:
         for instance in self.instances.values():

@@ -28,7 +28,7 @@ import numpy as np
 from scikits.odes import ode
 from scikits.odes.sundials.cvode import StatusEnum
 
-from .master import CoSimulation, CoSimulationError, Instance, RunResult
+from .master import CoSimulation, CoSimulationError, Instance, Records, RunResult
 from .project import shared_library
 
 ALGORITHM = "monolithic"
@@ -112,12 +112,7 @@ class Monolithic(CoSimulation):
         sampled_inputs = [link for name in self.system.sampled for link in self._links[name]]
         held_inputs = [link for name in self.system.coupled for link in self._links[name]
                        if link.source.name not in self.system.coupled]
-        recorded = {c.name: c.real_outputs() for c in self.system.components}
-        record_refs = {name: self.instances[name].references(names) for name, names in recorded.items()}
-        record_values = {name: (ctypes.c_double * len(names))() for name, names in recorded.items()}
-        rows = steps // every + 1
-        table = np.empty((rows, sum(len(v) for v in recorded.values())))
-        times = np.empty(rows)
+        records = Records(self.instances, self.system.components, steps // every + 1)
 
         system = _CoupledODE(coupled, self._links)
         y = system.enter_continuous_time(t0)  # after initialization: Event Mode first
@@ -133,16 +128,14 @@ class Monolithic(CoSimulation):
                      one_step_compute=one_step)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
-        row, k = 0, 0
+        k = 0
         restarts = solver_steps = 0
         t = t0
         while True:
             # the instants of the co-simulation's grid: records and samples
             if k % every == 0 and abs(t - (t0 + k * h)) <= 1e-9 * max(1.0, abs(t)):
                 system.set_point(t, y)
-                self._record(table, row, record_refs, record_values, t)
-                times[row] = t
-                row += 1
+                records.take(t)
                 if progress is not None:
                     progress((t - t0) / max(t_end - t0, 1e-12))
             if k == steps:
@@ -189,12 +182,7 @@ class Monolithic(CoSimulation):
             if t >= t0 + following * h - 1e-9 * max(1.0, abs(t)):
                 k, t = following, t0 + following * h
         wall = time.perf_counter() - started
-        columns = {}
-        offset = 0
-        for name, names in recorded.items():
-            for i, variable in enumerate(names):
-                columns[f"{name}.{variable}"] = table[:row, offset + i]
-            offset += len(names)
+        times, columns = records.result()
         integrator = {"rhs_evaluations": system.evaluations(), "jacobian_evaluations": system.jacobians,
                       "jacobian": "directional derivatives" if system.exact_jacobian else "difference quotients",
                       "steps": solver_steps,
@@ -202,7 +190,7 @@ class Monolithic(CoSimulation):
                       "rhs_us_per_evaluation": 1e6 * system.rhs_seconds / max(system.rhs_calls, 1),
                       "rtol": rtol}
         # the interface's power is given and received at the same values in every evaluation
-        return RunResult(times[:row], columns, 0.0, {}, wall, settings, self.parameters, integrator)
+        return RunResult(times, columns, 0.0, {}, wall, settings, self.parameters, integrator)
 
     def _check_no_feedthrough(self) -> None:
         """Every output a coupled FMU gives another coupled FMU depends on its states alone: the
