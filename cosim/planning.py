@@ -53,6 +53,12 @@ class Plan:
         phase = np.clip(np.searchsorted(self.keypoint_times, time, side="left") - 1, 0, len(self.phase_tracked) - 1)
         return np.asarray(self.phase_tracked)[phase]
 
+    def in_phase(self, index: int, time: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Which of these times lie in phase `index` (a boundary belongs to the phase it ends; the
+        first phase also holds its start)."""
+        start, end = self.keypoint_times[index], self.keypoint_times[index + 1]
+        return (time > start) & (time <= end) if index else (time <= end)
+
     def columns(self) -> dict[str, NDArray[np.float64]]:
         """Named columns (SI units, see column_units) as written to plan.csv."""
         columns = {"time": self.time}

@@ -41,11 +41,8 @@ def coupling_error(result: RunResult, reference: RunResult, plan: Plan, system: 
     difference, which port, when)."""
     mechanics, hydraulics = system.instance_of(MECHANICS), system.instance_of(HYDRAULICS)
     distance = tip_distance(result, reference, mechanics)
-    phases = {}
-    for index, name in enumerate(plan.phase_names):
-        start, end = plan.keypoint_times[index], plan.keypoint_times[index + 1]
-        inside = (result.time > start) & (result.time <= end) if index else (result.time <= end)
-        phases[name] = _max_rms(distance[inside])
+    phases = {name: _max_rms(distance[plan.in_phase(index, result.time)])
+              for index, name in enumerate(plan.phase_names)}
     pressures = pressure_difference(result, reference, hydraulics)
     row, column = np.unravel_index(int(np.argmax(pressures)), pressures.shape)
     port = port_pressures(result, hydraulics)[column]

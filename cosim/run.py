@@ -77,10 +77,8 @@ def phase_errors(result: RunResult, plan: Plan, mechanics: str = "mechanics") ->
     """The tip errors of each phase outside soil contact, tracked or not."""
     errors = {}
     for index, name in enumerate(plan.phase_names):
-        start, end = plan.keypoint_times[index], plan.keypoint_times[index + 1]
-        inside = (result.time > start) & (result.time <= end) if index else (result.time <= end)
-        errors[name] = {"tracked": plan.phase_tracked[index],
-                        **tip_errors(result, plan, inside & outside_soil(result, mechanics), mechanics)}
+        inside = plan.in_phase(index, result.time) & outside_soil(result, mechanics)
+        errors[name] = {"tracked": plan.phase_tracked[index], **tip_errors(result, plan, inside, mechanics)}
     return errors
 
 

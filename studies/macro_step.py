@@ -94,7 +94,7 @@ def main() -> None:
     distances = [np.linalg.norm(np.column_stack([np.interp(time, t, tip[:, i]) for i in range(3)]) - reference,
                                 axis=1) * 1e3 for t, tip, _, _ in runs]
     for i, name in enumerate(plan.phase_names):
-        inside = (time > plan.keypoint_times[i]) & (time <= plan.keypoint_times[i + 1])
+        inside = plan.in_phase(i, time)
         print(f"  {name:<24}" + "".join(f"{d[inside].max():>18.4f}" for d in distances))
     print(f"  {'whole run':<24}" + "".join(f"{d.max():>18.4f}" for d in distances))
     print(f"  {'largest tip error [mm]':<24}" + "".join(f"{error:>18.1f}" for _, _, error, _ in runs))

@@ -81,7 +81,7 @@ def main() -> None:
           f"in brackets each run's largest tip error [mm]")
     print(f"  {'phase':<24}{'as written':>12}" + "".join(f"{label:>44}" for label in labels))
     for i, name in enumerate(plan.phase_names):
-        inside = (time > plan.keypoint_times[i]) & (time <= plan.keypoint_times[i + 1])
+        inside = plan.in_phase(i, time)
         cells = "".join(f"{d[inside].max():>34.3g} ({run[3][name]:6.2f})" for d, run in zip(distances, runs))
         print(f"  {name:<24}{reference_phases[name]:>12.2f}" + cells)
     print(f"  {'tip_error_mm max_distance':<24}{reference_error:>12.2f}"
