@@ -1,7 +1,7 @@
 """A thin FMI 2.0 binding of the project's own (ctypes): the calls the master makes, Co-Simulation
 (Slave) and Model Exchange (Model), each returning the FMU's status for the caller to check, on
 value buffers the caller allocates once. FMPy provides the callback types and its logger proxy (which formats the FMU's printf-style
-messages); everything else is the FMI 2.0 C API as the standard states it."""
+messages, routed to each instance by cosim.fmu_log); everything else is the FMI 2.0 C API as the standard states it."""
 from __future__ import annotations
 
 import ctypes
@@ -9,8 +9,9 @@ from pathlib import Path
 from typing import Callable
 
 from fmpy import platform, sharedLibraryExtension
-from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2EventInfo, defaultCallbacks
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import fmi2EventInfo
+
+from .fmu_log import LogRoute
 
 _COMPONENT = ctypes.c_void_p
 _STATUS = ctypes.c_int
@@ -60,19 +61,12 @@ class Slave:
         self.dll.fmi2Instantiate.restype = _COMPONENT
         self.dll.fmi2FreeInstance.argtypes, self.dll.fmi2FreeInstance.restype = [_COMPONENT], None
 
-        def log(_environment, _instance, status, _category, message) -> None:
-            logger(status, message.decode(errors="replace"))
-
-        self._logger = fmi2CallbackLoggerTYPE(log)  # kept alive as long as the instance
-        self._callbacks = fmi2CallbackFunctions()
-        self._callbacks.logger = self._logger
-        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        self._callbacks.freeMemory = defaultCallbacks.freeMemory
-        addLoggerProxy(ctypes.byref(self._callbacks))
+        self._log = LogRoute(lambda status, _category, message: logger(status, message))
         resources = (Path(unpacked) / "resources").resolve().as_uri()
         self.component = self.dll.fmi2Instantiate(instance_name.encode(), self.interface, guid.encode(),
-                                                  resources.encode(), ctypes.addressof(self._callbacks), 0, 0)
+                                                  resources.encode(), ctypes.addressof(self._log.callbacks), 0, 0)
         if not self.component:
+            self._log.close()
             raise InstantiationError(f"{instance_name}: fmi2Instantiate of {binary.name} failed")
         self.setup_experiment = lambda start: self.dll.fmi2SetupExperiment(self.component, 0, 0.0, start, 0, 0.0)
         self.enter_initialization = lambda: self.dll.fmi2EnterInitializationMode(self.component)
@@ -94,6 +88,7 @@ class Slave:
         if self.component:
             self.dll.fmi2FreeInstance(self.component)
             self.component = None
+        self._log.close()
         handle, self.dll = self.dll._handle, None
         _libdl().dlclose(ctypes.c_void_p(handle))
 

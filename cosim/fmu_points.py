@@ -9,7 +9,6 @@ directional-derivative tests and bench compare Jacobians on these instances.
 """
 from __future__ import annotations
 
-import ctypes
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,11 +16,11 @@ from types import TracebackType
 
 import numpy as np
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Model, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
-from fmpy.logging import addLoggerProxy
+from fmpy.fmi2 import FMU2Model
 from numpy.typing import NDArray
 
 from cosim.fmu_jacobian import Layout, layout, set_states, states
+from cosim.fmu_log import LogRoute
 from cosim.master import resolve_parameters
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
@@ -78,17 +77,19 @@ class PointInstance:
         self.variables = {v.name: v for v in self.description.modelVariables}
         self.log: list[tuple[int, str, str]] = []
         self._unpacked = Path(extract(str(run.fmus[component])))
+        self._log = LogRoute(lambda status, category, message: self.log.append((status, category, message)))
         try:
-            self._callbacks = self._logging_callbacks()
             self.fmu = FMU2Model(guid=self.description.guid, unzipDirectory=str(self._unpacked),
                                  modelIdentifier=self.description.modelExchange.modelIdentifier,
                                  instanceName=component)
         except BaseException:
+            self._log.close()
             shutil.rmtree(self._unpacked, ignore_errors=True)
             raise
         try:
-            self.fmu.instantiate(callbacks=self._callbacks)
+            self.fmu.instantiate(callbacks=self._log.callbacks)
         except BaseException:
+            self._log.close()
             self.fmu.freeLibrary()
             shutil.rmtree(self._unpacked, ignore_errors=True)
             raise
@@ -98,18 +99,6 @@ class PointInstance:
         except BaseException:
             self.free()
             raise
-
-    def _logging_callbacks(self) -> fmi2CallbackFunctions:
-        def logger(_environment, _instance, status, category, message) -> None:
-            self.log.append((status, category.decode(errors="replace"), message.decode(errors="replace")))
-
-        callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(logger)  # kept alive as long as the instance
-        callbacks.logger = self._logger
-        callbacks.allocateMemory = defaultCallbacks.allocateMemory
-        callbacks.freeMemory = defaultCallbacks.freeMemory
-        addLoggerProxy(ctypes.byref(callbacks))  # formats the FMU's printf-style messages
-        return callbacks
 
     def _initialize(self, parameters: dict[str, float]) -> None:
         self.fmu.setupExperiment(startTime=0.0)
@@ -157,6 +146,7 @@ class PointInstance:
         if not self._freed:
             self._freed = True
             self.fmu.freeInstance()
+            self._log.close()
             shutil.rmtree(self._unpacked, ignore_errors=True)
 
     def __enter__(self) -> PointInstance:
