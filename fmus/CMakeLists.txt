@@ -61,7 +61,7 @@ set_target_properties(excavator_monolithic PROPERTIES LIBRARY_OUTPUT_DIRECTORY $
 set(FMU_COMMON_DIR ${CMAKE_CURRENT_SOURCE_DIR}/common)
 set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmus)
 set(FMU_FRAMEWORK_HEADERS
-    ${FMU_COMMON_DIR}/fmu_model.h ${FMU_COMMON_DIR}/fmu_categories.h
+    ${FMU_COMMON_DIR}/fmu_model.h ${FMU_COMMON_DIR}/fmu_categories.h ${FMU_COMMON_DIR}/shared_ranges.h
     ${FMU_COMMON_DIR}/fmi2/fmi2Functions.h ${FMU_COMMON_DIR}/fmi2/fmi2FunctionTypes.h
     ${FMU_COMMON_DIR}/fmi2/fmi2TypesPlatform.h)
 

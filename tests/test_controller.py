@@ -304,11 +304,10 @@ def proportional_only(inst: Instance, channel: str, ap: float = 1.0) -> None:
 @pytest.mark.parametrize("error", [0.3, -0.3, 0.04, 1e-4, -1e-6, 1e-15, 0.0, 0.95, 2.0, -5.0])
 def test_dead_band_compensation_and_clamp(overlap, ramp, error):
     inst = Instance()
-    proportional_only(inst, "tele")
+    proportional_only(inst, "swing")
     inst.set(spool_overlap=overlap, spool_overlap_ramp=ramp)
-    base = 10.0  # references up to 5 m away: the stroke ends moved out of their reach, (1) is r - y
-    inst.set_named({"tele.min_length": 1.0, "tele.stroke": 18.0})
-    u = one_sample(inst, "tele", reference=base + error, length=base)
+    base = 10.0  # references up to 5 rad away: the swing has no stroke ends, (1) is r - y
+    u = one_sample(inst, "swing", reference=base + error, angle=base)
     e = (base + error) - base  # the error in floating point, as the FMU sees it; v = ap*e = e
     if abs(e) >= ramp:
         expected = 0.0 if e == 0.0 else math.copysign(min(1.0, overlap + (1.0 - overlap) * abs(e)), e)
@@ -577,8 +576,8 @@ def test_closed_loop_step_response_with_an_ideal_valve():
 
 @pytest.mark.parametrize("sample_time", [0.0, -0.005])
 def test_invalid_parameters_are_refused_at_initialization_with_the_name_and_range(sample_time):
-    cases = {"boom.ap": (-1.0, "[0, inf]"), "spool_overlap": (1.0, "[0, 1)"), "sample_time": (sample_time, "(0, inf]"),
-             "swing.tf": (-0.01, "[0, inf]"), "spool_overlap_ramp": (-1e-3, "[0, 1)")}
+    cases = {"boom.ap": (-1.0, "[0, 1000]"), "spool_overlap": (1.0, "[0, 0.4"), "sample_time": (sample_time, "(0, inf]"),
+             "swing.tf": (-0.01, "[0, 1]"), "spool_overlap_ramp": (-1e-3, "[0, 0.1")}
     for name, (value, allowed) in cases.items():
         inst = Instance()
         inst.fmu.setupExperiment(startTime=0.0)

@@ -464,7 +464,7 @@ def test_swing_motor_driven_by_the_frame_pumps_until_its_cross_port_relief_opens
     ("oil.bulk_modulus", -1e9),
     ("arm.rod", 0.135),      # = arm.bore
     ("bucket.rod", 0.2),     # > bucket.bore
-    ("pump.relief_pressure", 15e5),  # below tank + margin
+    ("pump.relief_pressure", 15e5),  # below its range (and tank + margin)
 ])
 def test_bad_parameters_are_refused_at_initialization_by_name(name, value):
     fmu = Instance("Hydraulics", "CS")

@@ -89,6 +89,7 @@
 
 #include "fmu_model.h"
 #include "machine_defaults.h"
+#include "shared_ranges.h"
 
 enum { SWING, BOOM, ARM, TELE, BUCKET, CHANNEL_COUNT };
 
@@ -314,8 +315,28 @@ enum { MIN_LENGTH, STROKE, STROKE_VARIABLE_COUNT };
     {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
      .causality = FMU_PARAMETER, .variability = FMU_TUNABLE, .initial = FMU_EXACT, .start = start_, \
      .range = range_, .offset = offset_}
-#define GAIN(name_, description_, unit_, start_, offset_)                                           \
-    TUNABLE(name_, description_, unit_, start_, FMU_AT_LEAST(0.0), offset_)
+#define GAIN(name_, description_, unit_, start_, range_, offset_)                                   \
+    TUNABLE(name_, description_, unit_, start_, range_, offset_)
+
+/* Declared ranges of the gains, per m for a cylinder and per rad for the swing alike (1 rad of swing
+ * moves the tip about as far as 1 m of a cylinder stroke moves it): beyond every gain a tuning or
+ * a sweep of this machine has tried (scenarios/, studies/: ap up to 30, ai up to 144, kff up to 10.6,
+ * kpl up to 9.2e-9), up to where one gain alone saturates the valve at a resolution the measurement
+ * does not have (1000/m: the full command at 1 mm of error). All of (1)-(5) is then finite: each
+ * term is at most a gain times a bounded signal. */
+#define PROPORTIONAL_RANGE FMU_BETWEEN(0.0, 1000.0)       /* ap, bp: the full command at 1 mm */
+#define ERROR_SCALE_RANGE FMU_BETWEEN(0.0, 1e4)           /* cp, ci: the sech knee down to 0.1 mm */
+#define INTEGRAL_RANGE FMU_BETWEEN(0.0, 1e4)              /* ai: 1 mm integrates to the full command in 0.1 s */
+#define DERIVATIVE_RANGE FMU_BETWEEN(0.0, 100.0)          /* ad: the full command at 1 cm/s */
+#define FEEDFORWARD_RANGE FMU_BETWEEN(0.0, 100.0)         /* kff: the full command at 1 cm/s */
+#define NEGATIVE_RATIO_RANGE FMU_BETWEEN(0.0, 10.0)
+#define ACCELERATION_FEEDFORWARD_RANGE FMU_BETWEEN(0.0, 10.0) /* s: 2 zeta / w of a loaded mode down to 0.2 rad/s */
+#define JERK_FEEDFORWARD_RANGE FMU_BETWEEN(0.0, 10.0)     /* s2: 1 / w^2 down to 0.3 rad/s */
+#define PRESSURE_FEEDBACK_RANGE FMU_BETWEEN(0.0, 1e-6)    /* kpl: the full command per bar of change */
+#define FILTER_TIME_RANGE FMU_BETWEEN(0.0, 1.0)           /* tf, s: a corner down to 0.16 Hz */
+#define HIGH_PASS_TIME_RANGE FMU_BETWEEN(0.0, 100.0)      /* tpl, s: a corner down to 1.6 mHz */
+#define SPOOL_OVERLAP_RAMP_RANGE FMU_BETWEEN(0.0, 0.1)    /* below a tenth of the command */
+#define STROKE_END_BAND_RANGE FMU_BETWEEN(0.0, 0.05)      /* m: a stop's compliance to a 5 cm cushion */
 
 /* One channel's entries. channel_name: "boom"; measured_name: "length" or "angle"; U: M or RAD; GAINS: the
  * machine.toml [controller] table (CYLINDER or SWING) its seed gains come from. */
@@ -354,42 +375,48 @@ enum { MIN_LENGTH, STROKE, STROKE_VARIABLE_COUNT };
                                                 VR(ch, KFF_NEGATIVE_RATIO), VR(ch, KFF_ACCELERATION), \
                                                 VR(ch, KFF_JERK))},                                 \
     [VR(ch, AP)] = GAIN(channel_name ".ap", "kp(e) = ap + bp*(1 - sech(cp*e)): proportional gain at zero error", \
-                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AP, MEMBER(ch, ap)),     \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AP, PROPORTIONAL_RANGE, \
+                        MEMBER(ch, ap)),     \
     [VR(ch, BP)] = GAIN(channel_name ".bp", "kp(e) = ap + bp*(1 - sech(cp*e)): added proportional gain at large error", \
-                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_BP, MEMBER(ch, bp)),     \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_BP, PROPORTIONAL_RANGE, \
+                        MEMBER(ch, bp)),     \
     [VR(ch, CP)] = GAIN(channel_name ".cp", "kp(e) = ap + bp*(1 - sech(cp*e)): how fast kp grows with the error", \
-                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, MEMBER(ch, cp)),     \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, ERROR_SCALE_RANGE, \
+                        MEMBER(ch, cp)),     \
     [VR(ch, AI)] = GAIN(channel_name ".ai", "ki(e) = ai*sech(ci*e): integral gain at zero error",           \
-                        U##_PER_POSITION_TIME, EXC_MACHINE_CONTROLLER_##GAINS##_AI, MEMBER(ch, ai)), \
+                        U##_PER_POSITION_TIME, EXC_MACHINE_CONTROLLER_##GAINS##_AI, INTEGRAL_RANGE, \
+                        MEMBER(ch, ai)), \
     [VR(ch, CI)] = GAIN(channel_name ".ci",                                                                 \
                         "ki(e) = ai*sech(ci*e): how fast ki fades with the error (default: the "    \
                         "machine file's cp; set it with cp when sweeping cp)",                      \
-                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, MEMBER(ch, ci)),     \
+                        U##_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_CP, ERROR_SCALE_RANGE, MEMBER(ch, ci)),     \
     [VR(ch, AD)] = GAIN(channel_name ".ad", "kd = ad: derivative gain, on the filtered measured rate",      \
-                        U##_TIME_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AD, MEMBER(ch, ad)), \
+                        U##_TIME_PER_POSITION, EXC_MACHINE_CONTROLLER_##GAINS##_AD, DERIVATIVE_RANGE, \
+                        MEMBER(ch, ad)), \
     [VR(ch, KFF)] = GAIN(channel_name ".kff", "velocity feedforward kff*reference_rate; 0 disables it",     \
-                         U##_TIME_PER_POSITION, 0.0, MEMBER(ch, kff)),                              \
+                         U##_TIME_PER_POSITION, 0.0, FEEDFORWARD_RANGE, MEMBER(ch, kff)),                              \
     [VR(ch, TF)] = GAIN(channel_name ".tf", "time constant of the first-order filter on the measured rate", \
-                        "s", EXC_MACHINE_CONTROLLER_DERIVATIVE_FILTER_TIME,        \
+                        "s", EXC_MACHINE_CONTROLLER_DERIVATIVE_FILTER_TIME, FILTER_TIME_RANGE, \
                         MEMBER(ch, tf)),                                                            \
     [VR(ch, KFF_NEGATIVE_RATIO)] = GAIN(channel_name ".kff_negative_ratio",                                 \
                                         "feedforward gain for negative reference rates, as a fraction of kff", \
-                                        "1", 1.0, MEMBER(ch, kff_negative_ratio)),                  \
+                                        "1", 1.0, NEGATIVE_RATIO_RANGE, MEMBER(ch, kff_negative_ratio)),                  \
     [VR(ch, PRESSURE_A)] = INPUT(channel_name ".pA", "pressure of port A, fed for a positive command (hydraulics)", \
                                  "Pa", TANK_PRESSURE, MEMBER(ch, pressure_a)),                      \
     [VR(ch, PRESSURE_B)] = INPUT(channel_name ".pB", "pressure of port B, fed for a negative command (hydraulics)", \
                                  "Pa", TANK_PRESSURE, MEMBER(ch, pressure_b)),                      \
     [VR(ch, KPL)] = GAIN(channel_name ".kpl",                                                               \
                          "dynamic load-pressure feedback: command per Pa of high-passed pA - alpha*pB; 0 disables it", \
-                         "1/Pa", 0.0, MEMBER(ch, kpl)),                              \
+                         "1/Pa", 0.0, PRESSURE_FEEDBACK_RANGE, MEMBER(ch, kpl)),                              \
     [VR(ch, TPL)] = GAIN(channel_name ".tpl", "time constant of the high-pass filter on the load pressure", \
-                         "s", EXC_MACHINE_CONTROLLER_PRESSURE_FEEDBACK_TIME, MEMBER(ch, tpl)),     \
+                         "s", EXC_MACHINE_CONTROLLER_PRESSURE_FEEDBACK_TIME, HIGH_PASS_TIME_RANGE, \
+                         MEMBER(ch, tpl)),     \
     [VR(ch, KFF_ACCELERATION)] = GAIN(channel_name ".kff_acceleration",                                     \
                                       "feedforward of the planned acceleration, as a time: kff*(rdot + this*rddot + ...)", \
-                                      "s", 0.0, MEMBER(ch, kff_acceleration)),                      \
+                                      "s", 0.0, ACCELERATION_FEEDFORWARD_RANGE, MEMBER(ch, kff_acceleration)),                      \
     [VR(ch, KFF_JERK)] = GAIN(channel_name ".kff_jerk",                                                     \
                               "feedforward of the planned jerk, as a squared time: kff*(... + this*rdddot)", \
-                              "s2", 0.0, MEMBER(ch, kff_jerk))
+                              "s2", 0.0, JERK_FEEDFORWARD_RANGE, MEMBER(ch, kff_jerk))
 
 /* A cylinder channel's piston and rod diameters. CYLINDER: the machine.toml [cylinders] key in capitals. */
 #define DIMENSION(name_, description_, start_, range_, offset_)                                     \
@@ -400,12 +427,12 @@ enum { MIN_LENGTH, STROKE, STROKE_VARIABLE_COUNT };
     [VR_CYLINDER(ch, BORE)] = DIMENSION(channel_name ".bore",                                       \
                                         "piston diameter: alpha = 1 - (rod/bore)^2 (match the hydraulics' " \
                                         channel_name ".bore)",                                      \
-                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_BORE, FMU_ABOVE(0.0),    \
+                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_BORE, BORE_RANGE,    \
                                         MEMBER(ch, bore)),                                          \
     [VR_CYLINDER(ch, ROD)] = DIMENSION(channel_name ".rod",                                         \
                                        "rod diameter, less than the bore (match the hydraulics' "   \
                                        channel_name ".rod)",                                        \
-                                       EXC_MACHINE_CYLINDERS_##CYLINDER##_ROD, FMU_AT_LEAST(0.0),   \
+                                       EXC_MACHINE_CYLINDERS_##CYLINDER##_ROD, ROD_RANGE,   \
                                        MEMBER(ch, rod))
 
 /* A cylinder channel's stroke ends. CYLINDER: the machine.toml [cylinders] key in capitals. */
@@ -413,12 +440,12 @@ enum { MIN_LENGTH, STROKE, STROKE_VARIABLE_COUNT };
     [VR_STROKE(ch, MIN_LENGTH)] = DIMENSION(channel_name ".min_length",                             \
                                             "pin-to-pin length fully retracted: a stroke end of (1) and (4) " \
                                             "(match the hydraulics' " channel_name ".min_length)",  \
-                                            EXC_MACHINE_CYLINDERS_##CYLINDER##_LMIN, FMU_ABOVE(0.0), \
+                                            EXC_MACHINE_CYLINDERS_##CYLINDER##_LMIN, MIN_LENGTH_RANGE, \
                                             MEMBER(ch, min_length)),                                \
     [VR_STROKE(ch, STROKE)] = DIMENSION(channel_name ".stroke",                                     \
                                         "stroke: min_length + stroke is the other end (match the hydraulics' " \
                                         channel_name ".stroke)",                                    \
-                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_STROKE, FMU_ABOVE(0.0),  \
+                                        EXC_MACHINE_CYLINDERS_##CYLINDER##_STROKE, STROKE_RANGE,  \
                                         MEMBER(ch, stroke))
 
 static const fmu_variable variables[VARIABLE_COUNT] = {
@@ -435,12 +462,12 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_SPOOL_OVERLAP] = TUNABLE("spool_overlap",
                                  "valve dead band compensated: the command fraction that opens no spool "
                                  "(match the hydraulics' spool_overlap; 0 disables)",
-                                 "1", EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                 "1", EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, SPOOL_OVERLAP_RANGE,
                                  offsetof(controller, spool_overlap)),
     [VR_SPOOL_OVERLAP_RAMP] = TUNABLE("spool_overlap_ramp",
                                       "below this |command| the dead-band compensation ramps linearly to 0 "
                                       "(no jump between -spool_overlap and +spool_overlap); 0: the exact jump",
-                                      "1", EXC_MACHINE_CONTROLLER_SPOOL_OVERLAP_RAMP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                      "1", EXC_MACHINE_CONTROLLER_SPOOL_OVERLAP_RAMP, SPOOL_OVERLAP_RAMP_RANGE,
                                       offsetof(controller, spool_overlap_ramp)),
     CHANNEL_VARIABLES(SWING, "swing", "angle", "measured upper-frame angle (mechanics)", 0.0, RAD, SWING),
     CHANNEL_VARIABLES(BOOM, "boom", "length", "measured pin-to-pin cylinder length (mechanics)",
@@ -462,7 +489,7 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_STROKE_END_BAND] = TUNABLE("stroke_end_band",
                                    "a push towards a stroke end the reference is at fades to zero over this "
                                    "last length of the cylinder's travel; 0: only at the stop",
-                                   "m", EXC_MACHINE_CONTROLLER_STROKE_END_BAND, FMU_AT_LEAST(0.0),
+                                   "m", EXC_MACHINE_CONTROLLER_STROKE_END_BAND, STROKE_END_BAND_RANGE,
                                    offsetof(controller, stroke_end_band)),
 };
 
@@ -476,8 +503,8 @@ static int validate(const void *data, char *why, size_t why_size)
     for (i = BOOM; i < CHANNEL_COUNT; ++i) {
         const channel *ch = &c->channels[i];
         if (!(ch->rod < ch->bore)) {
-            snprintf(why, why_size, "%s.rod = %g m must be smaller than %s.bore = %g m", channel_names[i], ch->rod,
-                     channel_names[i], ch->bore);
+            snprintf(why, why_size, "%s.rod = %g m is outside its allowed range [%g, %g) m: it must be smaller than "
+                     "%s.bore = %g m", channel_names[i], ch->rod, ROD_RANGE->min, ch->bore, channel_names[i], ch->bore);
             return 1;
         }
     }

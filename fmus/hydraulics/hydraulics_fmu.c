@@ -18,6 +18,7 @@
 #include "fmu_model.h"
 #include "hydraulics.h"
 #include "machine_defaults.h"
+#include "shared_ranges.h"
 #include "trbdf2.h"
 
 #define BAR 1e5
@@ -316,8 +317,8 @@ static int validate(const void *data, char *why, size_t why_size)
         const cylinder_parameters *cyl = &p->cylinder[c];
         const char *name = section_names[CYLINDER_SECTION(c)];
         if (!(cyl->rod < cyl->bore)) {
-            return refuse(why, why_size, "%s.rod = %g m must be smaller than %s.bore = %g m", name, cyl->rod, name,
-                          cyl->bore);
+            return refuse(why, why_size, "%s.rod = %g m is outside its allowed range [%g, %g) m: it must be smaller "
+                          "than %s.bore = %g m", name, cyl->rod, ROD_RANGE->min, cyl->bore, name, cyl->bore);
         }
     }
     if (!(p->relief_pressure > p->tank_pressure + p->ls_margin)) {
@@ -456,6 +457,38 @@ enum {
 
 #define TANK_PRESSURE (EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR)
 
+/* Declared ranges: what the circuit of a mini to mid-size excavator (about 1.5 to 40 t; the machine
+ * file's is 21 t) can have, with room for studies; the equations hold over all of them
+ * (tests/test_parameter_ranges.py). Those of the quantities other FMUs share: shared_ranges.h. */
+#define DENSITY_RANGE FMU_BETWEEN(800.0, 1100.0)          /* mineral and ester oils to water glycol */
+#define BULK_MODULUS_RANGE FMU_BETWEEN(1e8, 2e9)          /* long soft hoses to rigid pipes (oil alone 1.5-1.8 GPa) */
+#define AIR_FRACTION_RANGE FMU_BETWEEN(1e-6, 0.2)         /* well bled to heavily aerated */
+#define PUMP_MAX_FLOW_RANGE FMU_BETWEEN(2e-4, 2e-2)       /* 12-1200 L/min: a mini's pump to a 40 t machine's two */
+#define CROSS_RELIEF_RANGE FMU_BETWEEN(50.0 * BAR, 400.0 * BAR)     /* a pressure difference */
+#define LS_MARGIN_RANGE FMU_BETWEEN(5.0 * BAR, 50.0 * BAR)           /* LS pumps: 14-30 bar */
+#define PUMP_TIME_CONSTANT_RANGE FMU_BETWEEN(0.005, 0.5)  /* s */
+#define LINE_VOLUME_RANGE FMU_BETWEEN(1e-4, 2e-2)         /* 0.1-20 L of hose and pipe */
+#define PUMP_LEAKAGE_RANGE FMU_BETWEEN(0.0, 1e-10)        /* up to 15 % of 1000 L/min at 400 bar */
+#define MOTOR_LEAKAGE_RANGE FMU_BETWEEN(0.0, 5e-11)       /* up to 15 % of 400 L/min at 200 bar */
+#define CYLINDER_LEAKAGE_RANGE FMU_BETWEEN(0.0, 1e-12)    /* a worn seal: 1.2 L/min at 200 bar */
+#define DISCHARGE_COEFFICIENT_RANGE FMU_BETWEEN(0.5, 0.9) /* sharp edges 0.6, spool notches 0.6-0.8 */
+/* a regularisation of the orifice law: well below the smallest LS margin, so that a metering edge
+ * at the margin passes its rated flow to within 1 % (dp / (dp^2 + dp_t^2)^(1/4) = sqrt(dp) (1 + 0.04)^(-1/4)) */
+#define LAMINAR_TRANSITION_RANGE FMU_BETWEEN(0.01 * BAR, 1.0 * BAR)
+#define METER_OUT_AREA_RATIO_RANGE FMU_BETWEEN(0.5, 4.0)
+#define SPOOL_FREQUENCY_RANGE FMU_BETWEEN(TWO_PI * 2.0, TWO_PI * 100.0) /* 2-100 Hz: pilot-operated to servo */
+#define SPOOL_DAMPING_RANGE FMU_BETWEEN(0.2, 2.0)
+#define RELIEF_OVERRIDE_RANGE FMU_BETWEEN(1.0 * BAR, 50.0 * BAR) /* pilot-operated to direct-acting */
+#define ANTI_CAVITATION_AREA_RANGE FMU_BETWEEN(0.0, 2e-3) /* none fitted to a 50 mm check valve */
+#define MOTOR_DISPLACEMENT_RANGE FMU_BETWEEN(1e-6, 5e-5)  /* 6-310 cm3/rev */
+#define GEAR_RATIO_RANGE FMU_BETWEEN(10.0, 250.0)
+#define METERING_AREA_RANGE FMU_BETWEEN(1e-6, 3e-4)       /* rated 10 L/min at 30 bar to 400 L/min at 10 bar */
+#define DEAD_VOLUME_RANGE FMU_BETWEEN(2e-5, 5e-3)         /* m3: 20 cm3 to 5 L of end space and hose */
+/* the holding loads a machine of this kind carries, a 40 t machine's boom at full reach included
+ * (2 cylinders of 170 mm bore at 350 bar: 1.6 MN; swing: 150 kN m at its cross relief) */
+#define HOLDING_FORCE_RANGE FMU_BETWEEN(-3e6, 3e6)
+#define HOLDING_TORQUE_RANGE FMU_BETWEEN(-3e5, 3e5)
+
 /* One valve section's entries. NAME: the machine.toml [hydraulics.sections] key in capitals. */
 #define SECTION_STATE(s, label, suffix, description, unit, causality, start, nominal, index, variable, \
                       depends, derivative_unit)                                                    \
@@ -473,7 +506,7 @@ enum {
         PARAMETER(label ".metering_area",                                                          \
                   "meter-in edge area at full stroke; rated flow = Cd A sqrt(2 ls_margin / rho) "  \
                   "(machine: hydraulics.sections." label ")",                                      \
-                  "m2", EXC_MACHINE_HYDRAULICS_SECTIONS_##NAME##_METERING_AREA, FMU_AT_LEAST(0.0), \
+                  "m2", EXC_MACHINE_HYDRAULICS_SECTIONS_##NAME##_METERING_AREA, METERING_AREA_RANGE, \
                   metering_area[s]),                                                               \
     SECTION_STATE(s, label, ".spool", "spool position, 1 = full stroke towards P->A", "1", FMU_OUTPUT, \
                   0.0, NOMINAL_SPOOL, X_SPOOL + (s), SECTION_SPOOL, SELF(VR_SECTION(s, SECTION_SPOOL)), \
@@ -501,22 +534,22 @@ enum {
         {.name = label ".count", .description = "cylinders in parallel on the section", .unit = NULL, \
          .type = FMU_INTEGER, .causality = FMU_PARAMETER, .variability = FMU_FIXED,               \
          .initial = FMU_EXACT, .start = EXC_MACHINE_CYLINDERS_##NAME##_COUNT,                       \
-         .range = FMU_AT_LEAST(1.0), .offset = P_OFFSET(cylinder[c].count)},                        \
+         .range = COUNT_RANGE, .offset = P_OFFSET(cylinder[c].count)},                        \
     C_PARAMETER(c, CYLINDER_BORE, label ".bore", "piston diameter", "m",                            \
-                EXC_MACHINE_CYLINDERS_##NAME##_BORE, FMU_ABOVE(0.0), bore),                         \
+                EXC_MACHINE_CYLINDERS_##NAME##_BORE, BORE_RANGE, bore),                         \
     C_PARAMETER(c, CYLINDER_ROD, label ".rod", "rod diameter (less than the bore)", "m",            \
-                EXC_MACHINE_CYLINDERS_##NAME##_ROD, FMU_AT_LEAST(0.0), rod),                        \
+                EXC_MACHINE_CYLINDERS_##NAME##_ROD, ROD_RANGE, rod),                        \
     C_PARAMETER(c, CYLINDER_MIN_LENGTH, label ".min_length",                                        \
                 "pin-to-pin length fully retracted: stroke position = length - min_length", "m",   \
-                EXC_MACHINE_CYLINDERS_##NAME##_LMIN, FMU_ABOVE(0.0), min_length),                   \
+                EXC_MACHINE_CYLINDERS_##NAME##_LMIN, MIN_LENGTH_RANGE, min_length),                   \
     C_PARAMETER(c, CYLINDER_STROKE, label ".stroke", "stroke", "m", EXC_MACHINE_CYLINDERS_##NAME##_STROKE, \
-                FMU_ABOVE(0.0), stroke),                                                            \
+                STROKE_RANGE, stroke),                                                            \
     C_PARAMETER(c, CYLINDER_DEAD_VOLUME, label ".dead_volume",                                      \
                 "oil volume of each chamber at its end of stroke, per cylinder (hoses included)", "m3", \
-                EXC_MACHINE_CYLINDERS_##NAME##_DEAD_VOLUME_PER_SIDE, FMU_ABOVE(0.0), dead_volume),  \
+                EXC_MACHINE_CYLINDERS_##NAME##_DEAD_VOLUME_PER_SIDE, DEAD_VOLUME_RANGE, dead_volume),  \
     C_PARAMETER(c, CYLINDER_LEAKAGE_COEFFICIENT, label ".leakage",                                  \
                 "internal leakage across the piston per cylinder, flow per pressure difference",   \
-                "m3/(s.Pa)", CYLINDER_LEAKAGE, FMU_AT_LEAST(0.0), leakage),                         \
+                "m3/(s.Pa)", CYLINDER_LEAKAGE, CYLINDER_LEAKAGE_RANGE, leakage),                         \
     [VR_CYLINDER(c, CYLINDER_FORCE)] = OUTPUT(                                                      \
         label ".force",                                                                              \
         "pressure force of all cylinders of the section, count * ((pA - tank) A_cap - (pB - tank) A_rod), " \
@@ -528,10 +561,10 @@ enum {
 #define CYLINDER_LOAD(c)                                                                            \
     FMU_DEPENDS_ON(VR_CYLINDER(c, CYLINDER_COUNT_IN_PARALLEL), VR_CYLINDER(c, CYLINDER_BORE),                  \
                    VR_CYLINDER(c, CYLINDER_ROD), VR_INITIAL_FORCE(c))
-#define INITIAL_LOAD(name_, description_, unit_, member)                                           \
+#define INITIAL_LOAD(name_, description_, unit_, range_, member)                                   \
     {.name = name_, .description = description_, .unit = unit_, .type = FMU_REAL,                  \
      .causality = FMU_PARAMETER, .variability = FMU_FIXED, .initial = FMU_EXACT, .start = 0.0,     \
-     .offset = offsetof(hydraulics, member)}
+     .range = range_, .offset = offsetof(hydraulics, member)}
 #define INITIAL_FORCE_DESCRIPTION                                                                   \
     "force the cylinders carry at the start, + pushes out: raises pA (> 0) by F / (count A_cap) or pB (< 0) " \
     "by -F / (count A_rod) above its start value"
@@ -539,73 +572,73 @@ enum {
 
 static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_TANK_PRESSURE] = PARAMETER("tank.pressure", "tank pressure, absolute (vented tank: also the ambient)",
-                                   "Pa", TANK_PRESSURE, FMU_ABOVE(0.0), tank_pressure),
+                                   "Pa", TANK_PRESSURE, TANK_PRESSURE_RANGE, tank_pressure),
     [VR_DENSITY] = PARAMETER("oil.density", "oil density", "kg/m3", EXC_MACHINE_HYDRAULICS_OIL_DENSITY,
-                             FMU_ABOVE(0.0), density),
+                             DENSITY_RANGE, density),
     [VR_BULK_MODULUS] = PARAMETER("oil.bulk_modulus", "effective bulk modulus, hoses included", "Pa",
-                                  EXC_MACHINE_HYDRAULICS_BULK_MODULUS, FMU_ABOVE(0.0), bulk_modulus),
+                                  EXC_MACHINE_HYDRAULICS_BULK_MODULUS, BULK_MODULUS_RANGE, bulk_modulus),
     [VR_PUMP_MAX_FLOW] = PARAMETER("pump.max_flow", "maximum pump flow", "m3/s",
-                                   EXC_MACHINE_HYDRAULICS_PUMP_MAX_FLOW_LMIN * LITRE_PER_MINUTE, FMU_ABOVE(0.0),
+                                   EXC_MACHINE_HYDRAULICS_PUMP_MAX_FLOW_LMIN * LITRE_PER_MINUTE, PUMP_MAX_FLOW_RANGE,
                                    pump_max_flow),
     [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure",
                                      "main relief setting, absolute; the pump regulator's pressure cut-off",
-                                     "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, FMU_ABOVE(0.0),
+                                     "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, RELIEF_PRESSURE_RANGE,
                                      relief_pressure),
     [VR_LS_MARGIN] = PARAMETER("pump.ls_margin", "pump pressure above the highest load pressure (LS margin)",
-                               "Pa", EXC_MACHINE_HYDRAULICS_LS_MARGIN_BAR * BAR, FMU_ABOVE(0.0), ls_margin),
+                               "Pa", EXC_MACHINE_HYDRAULICS_LS_MARGIN_BAR * BAR, LS_MARGIN_RANGE, ls_margin),
     [VR_PUMP_TIME_CONSTANT] = PARAMETER("pump.displacement_time_constant",
                                         "time constant of the displacement controller (swashplate)", "s",
-                                        EXC_MACHINE_HYDRAULICS_PUMP_DISPLACEMENT_TIME_CONSTANT, FMU_ABOVE(0.0),
+                                        EXC_MACHINE_HYDRAULICS_PUMP_DISPLACEMENT_TIME_CONSTANT, PUMP_TIME_CONSTANT_RANGE,
                                         pump_time_constant),
     [VR_PUMP_LINE_VOLUME] = PARAMETER("pump.line_volume", "oil volume between pump and valve sections", "m3",
-                                      EXC_MACHINE_HYDRAULICS_PUMP_LINE_VOLUME, FMU_ABOVE(0.0), pump_line_volume),
+                                      EXC_MACHINE_HYDRAULICS_PUMP_LINE_VOLUME, LINE_VOLUME_RANGE, pump_line_volume),
     [VR_PUMP_LEAKAGE] = PARAMETER("pump.leakage", "pump's internal leakage to its case per pump pressure above tank",
-                                  "m3/(s.Pa)", PUMP_LEAKAGE, FMU_AT_LEAST(0.0), pump_leakage),
+                                  "m3/(s.Pa)", PUMP_LEAKAGE, PUMP_LEAKAGE_RANGE, pump_leakage),
     [VR_DISCHARGE_COEFFICIENT] = PARAMETER("valves.discharge_coefficient", "discharge coefficient of every orifice",
-                                           "1", EXC_MACHINE_HYDRAULICS_DISCHARGE_COEFFICIENT, FMU_ABOVE(0.0),
+                                           "1", EXC_MACHINE_HYDRAULICS_DISCHARGE_COEFFICIENT, DISCHARGE_COEFFICIENT_RANGE,
                                            discharge_coefficient),
     [VR_LAMINAR_TRANSITION] = PARAMETER("valves.laminar_transition",
                                         "pressure drop below which the orifice law turns laminar (linear); "
                                         "also the rounding of the relief valves' opening",
-                                        "Pa", EXC_MACHINE_HYDRAULICS_LAMINAR_TRANSITION_BAR * BAR, FMU_ABOVE(0.0),
+                                        "Pa", EXC_MACHINE_HYDRAULICS_LAMINAR_TRANSITION_BAR * BAR, LAMINAR_TRANSITION_RANGE,
                                         laminar_transition),
     [VR_METER_OUT_AREA_RATIO] = PARAMETER("valves.meter_out_area_ratio", "meter-out edge area / meter-in edge area",
-                                          "1", EXC_MACHINE_HYDRAULICS_METER_OUT_AREA_RATIO, FMU_AT_LEAST(0.0),
+                                          "1", EXC_MACHINE_HYDRAULICS_METER_OUT_AREA_RATIO, METER_OUT_AREA_RATIO_RANGE,
                                           meter_out_area_ratio),
     [VR_SPOOL_FREQUENCY] = PARAMETER("valves.spool_natural_frequency",
                                      "natural (angular) frequency of the spool's second-order response", "rad/s",
-                                     TWO_PI * EXC_MACHINE_HYDRAULICS_SPOOL_NATURAL_FREQUENCY_HZ, FMU_ABOVE(0.0),
+                                     TWO_PI * EXC_MACHINE_HYDRAULICS_SPOOL_NATURAL_FREQUENCY_HZ, SPOOL_FREQUENCY_RANGE,
                                      spool_frequency),
     [VR_SPOOL_DAMPING] = PARAMETER("valves.spool_damping", "damping ratio of the spool's second-order response",
-                                   "1", EXC_MACHINE_HYDRAULICS_SPOOL_DAMPING, FMU_ABOVE(0.0), spool_damping),
+                                   "1", EXC_MACHINE_HYDRAULICS_SPOOL_DAMPING, SPOOL_DAMPING_RANGE, spool_damping),
     [VR_SPOOL_OVERLAP] = PARAMETER("valves.spool_overlap",
                                    "fraction of the spool stroke that opens no metering edge (dead band)", "1",
-                                   EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, FMU_FROM_UP_TO_EXCLUDED(0.0, 1.0),
+                                   EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, SPOOL_OVERLAP_RANGE,
                                    spool_overlap),
     [VR_PORT_RELIEF_PRESSURE] = PARAMETER("valves.port_relief_pressure",
                                           "setting of each cylinder port's relief to tank, absolute", "Pa",
-                                          PORT_RELIEF_BAR * BAR, FMU_ABOVE(0.0), port_relief_pressure),
+                                          PORT_RELIEF_BAR * BAR, RELIEF_PRESSURE_RANGE, port_relief_pressure),
     [VR_RELIEF_OVERRIDE] = PARAMETER("valves.relief_override",
                                      "a relief valve passes the maximum pump flow this far above its setting",
-                                     "Pa", RELIEF_OVERRIDE_BAR * BAR, FMU_ABOVE(0.0), relief_override),
+                                     "Pa", RELIEF_OVERRIDE_BAR * BAR, RELIEF_OVERRIDE_RANGE, relief_override),
     [VR_ANTI_CAVITATION_AREA] = PARAMETER("valves.anti_cavitation_area",
                                           "flow area of each port's make-up check valve from the tank", "m2",
-                                          ANTI_CAVITATION_AREA, FMU_AT_LEAST(0.0), anti_cavitation_area),
+                                          ANTI_CAVITATION_AREA, ANTI_CAVITATION_AREA_RANGE, anti_cavitation_area),
     [VR_MOTOR_DISPLACEMENT] = PARAMETER("swing.motor_displacement",
                                         "swing motor displacement per radian of its shaft (machine: per revolution)",
                                         "m3/rad", EXC_MACHINE_HYDRAULICS_SWING_MOTOR_DISPLACEMENT / TWO_PI,
-                                        FMU_ABOVE(0.0), motor_displacement),
+                                        MOTOR_DISPLACEMENT_RANGE, motor_displacement),
     [VR_GEAR_RATIO] = PARAMETER("swing.gear_ratio", "motor turns per turn of the upper frame", "1",
-                                EXC_MACHINE_HYDRAULICS_SWING_MOTOR_GEAR_RATIO, FMU_ABOVE(0.0), gear_ratio),
+                                EXC_MACHINE_HYDRAULICS_SWING_MOTOR_GEAR_RATIO, GEAR_RATIO_RANGE, gear_ratio),
     [VR_CROSS_RELIEF_PRESSURE] = PARAMETER("swing.cross_relief_pressure",
                                            "setting of the motor's cross-port reliefs (pressure difference)", "Pa",
-                                           EXC_MACHINE_HYDRAULICS_SWING_MOTOR_CROSS_RELIEF_BAR * BAR, FMU_ABOVE(0.0),
+                                           EXC_MACHINE_HYDRAULICS_SWING_MOTOR_CROSS_RELIEF_BAR * BAR, CROSS_RELIEF_RANGE,
                                            cross_relief_pressure),
     [VR_MOTOR_LINE_VOLUME] = PARAMETER("swing.line_volume", "oil volume of each motor line", "m3",
-                                       EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LINE_VOLUME, FMU_ABOVE(0.0),
+                                       EXC_MACHINE_HYDRAULICS_SWING_MOTOR_LINE_VOLUME, LINE_VOLUME_RANGE,
                                        motor_line_volume),
     [VR_MOTOR_LEAKAGE] = PARAMETER("swing.motor_leakage", "motor leakage A <-> B per pressure difference",
-                                   "m3/(s.Pa)", MOTOR_LEAKAGE, FMU_AT_LEAST(0.0), motor_leakage),
+                                   "m3/(s.Pa)", MOTOR_LEAKAGE, MOTOR_LEAKAGE_RANGE, motor_leakage),
     [VR_SWING_ANGLE] = INPUT("swing.angle", "upper-frame angle (mechanics); the circuit does not depend on it",
                              "rad", 0.0, NULL, swing_angle),
     [VR_SWING_SPEED] = INPUT("swing.speed", "upper-frame angular speed (mechanics); the motor turns gear_ratio "
@@ -647,15 +680,19 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
     [VR_INITIAL_TORQUE] = INITIAL_LOAD("initial.swing.torque",
                                        "torque the motor ports carry at the start: raises pA (> 0) or pB (< 0) "
                                        "above its start value by |torque| / (gear_ratio * motor_displacement)",
-                                       "N.m", initial_torque),
-    [VR_INITIAL_FORCE(0)] = INITIAL_LOAD("initial.boom.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[0]),
-    [VR_INITIAL_FORCE(1)] = INITIAL_LOAD("initial.arm.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[1]),
-    [VR_INITIAL_FORCE(2)] = INITIAL_LOAD("initial.tele.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[2]),
-    [VR_INITIAL_FORCE(3)] = INITIAL_LOAD("initial.bucket.force", INITIAL_FORCE_DESCRIPTION, "N", initial_force[3]),
+                                       "N.m", HOLDING_TORQUE_RANGE, initial_torque),
+    [VR_INITIAL_FORCE(0)] = INITIAL_LOAD("initial.boom.force", INITIAL_FORCE_DESCRIPTION, "N", HOLDING_FORCE_RANGE,
+                                        initial_force[0]),
+    [VR_INITIAL_FORCE(1)] = INITIAL_LOAD("initial.arm.force", INITIAL_FORCE_DESCRIPTION, "N", HOLDING_FORCE_RANGE,
+                                        initial_force[1]),
+    [VR_INITIAL_FORCE(2)] = INITIAL_LOAD("initial.tele.force", INITIAL_FORCE_DESCRIPTION, "N", HOLDING_FORCE_RANGE,
+                                        initial_force[2]),
+    [VR_INITIAL_FORCE(3)] = INITIAL_LOAD("initial.bucket.force", INITIAL_FORCE_DESCRIPTION, "N", HOLDING_FORCE_RANGE,
+                                        initial_force[3]),
     [VR_AIR_FRACTION] = PARAMETER("oil.air_fraction",
                                   "free (entrained) air per volume of oil at tank pressure: the effective bulk "
                                   "modulus (1 + a/p) / (1/beta + a/p^2), a = air_fraction * tank.pressure",
-                                  "1", EXC_MACHINE_HYDRAULICS_AIR_FRACTION, FMU_BETWEEN(1e-6, 0.2), air_fraction),
+                                  "1", EXC_MACHINE_HYDRAULICS_AIR_FRACTION, AIR_FRACTION_RANGE, air_fraction),
 };
 
 /* Higher-order coupling (fmu_model.h, fmu_time_derivative): the inputs from the mechanics ramp
