@@ -142,11 +142,13 @@ def test_swing_accelerates_with_torque_over_inertia(twins):
 
 # ---- soil ---------------------------------------------------------------------------------------
 
-def fee_force(depth: float, rake: float) -> float:
-    """McKyes' FEE for the machine file's soil and bucket, least force over the failure angle."""
+def fee_force(depth: float, rake: float, phi: float | None = None, delta: float | None = None) -> float:
+    """McKyes' FEE for the machine file's soil (or the friction angles phi, delta) and bucket, least
+    force over the failure angle."""
     soil = MACHINE["soil"]
-    phi, delta = math.radians(soil["friction_angle_deg"]), math.radians(soil["soil_metal_friction_deg"])
-    beta = np.radians(np.linspace(1.0, 89.0, 200001))
+    phi = math.radians(soil["friction_angle_deg"]) if phi is None else phi
+    delta = math.radians(soil["soil_metal_friction_deg"]) if delta is None else delta
+    beta = np.radians(np.linspace(0.01, 89.0, 200001))
     denominator = np.cos(rake + delta) + np.sin(rake + delta) / np.tan(beta + phi)
     cot_a, cot_b, cot_bp = 1 / math.tan(rake), 1 / np.tan(beta), 1 / np.tan(beta + phi)
     n_gamma = (cot_a + cot_b) / (2 * denominator)
@@ -201,6 +203,39 @@ def test_soil_force_is_the_fundamental_earthmoving_equation(depth, rake_deg, spe
     rates = derivatives(m)
     swept = MACHINE["soil"]["density"] * MACHINE["bodies"]["bucket"]["width"] * depth * speed
     assert rates[10] == pytest.approx(swept, rel=1e-9)
+    m.free()
+
+
+@pytest.mark.parametrize("rake_deg", [80.0, 90.0])
+def test_soil_force_is_the_fee_with_the_largest_friction_angles(rake_deg):
+    """At the largest declared friction angles (phi 0.8, delta 0.7 rad) and a steep blade, the wedge
+    is in equilibrium only on failure planes below pi - rake - delta - phi (4.1 deg at a vertical
+    blade): the search finds the least force there (1 % of an independent calculation), where a
+    scan of fixed planes from 12.75 deg found none and gave NaN."""
+    phi, delta, depth, speed = 0.8, 0.7, 0.3, 0.4
+    q, qd = cutting_state(depth, rake_deg, speed)
+    m = Instance("Mechanics", kind="ME")
+    m.start(**{"soil.friction_angle": phi, "soil.metal_friction_angle": delta})
+    states = np.concatenate([q, qd, [0.0, 0.0, 0.0, 0.0, 0.0]])
+    m.fmu.setContinuousStates((ctypes.c_double * len(states))(*states), len(states))
+    fx, fz = m.get("soil.force_x", "soil.force_z")
+    full = fee_force(depth, math.radians(rake_deg), phi, delta)
+    smoothing = max(MACHINE["mechanics"]["soil_smoothing_velocity"], full / MACHINE["mechanics"]["soil_max_damping"])
+    assert fx == pytest.approx(full * speed / math.hypot(speed, smoothing), rel=0.01)
+    assert abs(fz) < 1e-6 * abs(fx)
+    assert np.all(np.isfinite(derivatives(m)))
+    m.free()
+
+
+def test_a_tip_at_rest_in_the_soil_at_the_largest_friction_angles_is_finite():
+    """The initial pose has the tip 1.6 m deep, at rest (rake 90 deg): at the largest declared
+    friction angles the soil force is 0 and the accelerations finite (it was 0 times an infinite
+    force, NaN, from phi = 0.95 or delta = 0.75 rad on)."""
+    m = Instance("Mechanics")
+    m.start(**{"soil.friction_angle": 0.8, "soil.metal_friction_angle": 0.7})
+    force = m.get("soil.force_x", "soil.force_y", "soil.force_z", "soil.depth")
+    assert force[3] > 1.0 and force[:3] == [0.0, 0.0, 0.0]
+    assert np.all(np.isfinite(m.get(*(f"der(joint_rate.theta{i})" for i in (1, 2, 3, 4)), "der(joint_rate.a3)")))
     m.free()
 
 

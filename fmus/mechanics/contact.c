@@ -119,10 +119,17 @@ static double fee_on_plane(const fee_cut *cut, double beta)
 
 /* The soil fails on the plane that needs the least force (passive earth pressure): scan beta,
  * then refine the best bracket by successive parabolic interpolation (the force is smooth and
- * convex near its minimum, so a few steps reach round-off). */
+ * convex near its minimum, so a few steps reach round-off). The wedge is in equilibrium only on
+ * planes with D = sin(alpha + delta + beta + phi) / sin(beta + phi) > 0, beta < pi - alpha - delta
+ * - phi, and the force grows without bound towards both ends of (0, that): the scan spans it, up
+ * to 88 deg (from 2 deg, the same share of it below). A fixed scan from 12.75 deg missed the
+ * whole window of a steep blade in a high-friction soil (phi + delta above 67 deg at a vertical
+ * blade) and gave an infinite force. With the rake at most 90 deg the window is never empty while
+ * phi + delta < 90 deg, which the declared ranges of the two angles keep (mechanics.c). */
 static double least_force_plane(const soil_params *s, double depth, double rake, double *force)
 {
-    const double lo = 2.0 * DEG, hi = 88.0 * DEG;
+    const double hi = fmin(88.0 * DEG, PI - rake - s->metal_friction - s->friction_angle);
+    const double lo = hi * (2.0 / 88.0);
     const int scan = 8;
     double step = (hi - lo) / scan, x[3], f[3], best = INFINITY;
     int i, best_i = 1;
