@@ -49,7 +49,7 @@ def force_profile(seconds: float, soil_depth: float | None) -> tuple[np.ndarray,
     profile = hold + amplitude * np.sin(2 * np.pi * frequency * t[:, None])
     parameters = {"initial.swing_angle": 0.0,
                   **{f"initial.{c}.length": float(lengths[i + 1]) for i, c in enumerate(CYLINDERS)},
-                  "soil.profile_z[0]": -50.0 if soil_depth is None else -0.7 + soil_depth}
+                  "soil.profile_z[0]": -10.0 if soil_depth is None else -0.7 + soil_depth}
     return profile, parameters
 
 

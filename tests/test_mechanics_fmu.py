@@ -21,7 +21,7 @@ MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding
 CYLINDERS = ("boom", "arm", "tele", "bucket")
 JOINT_OF = {"boom": 1, "arm": 2, "tele": 3, "bucket": 4}
 NO_FRICTION = {"friction.coulomb_preload": 0.0, "friction.coulomb_pressure_coeff": 0.0, "friction.viscous": 0.0}
-NO_SOIL = {"soil.profile_z[0]": -50.0}
+NO_SOIL = {"soil.profile_z[0]": -10.0}  # below the deepest reach, 6.7 m
 KEEP_PAYLOAD = {"payload.dump_angle": math.pi}  # an open bucket would otherwise empty itself
 STEP = 1e-3
 
@@ -421,13 +421,25 @@ def test_holding_forces_agree_with_cosim_dynamics_at_the_defaults(twins):
 # ---- robustness ---------------------------------------------------------------------------------
 
 def test_initial_length_outside_stroke_is_refused():
-    """An initial cylinder length outside its stroke is refused at initialization, naming it."""
+    """An initial cylinder length inside its declared range (the design stroke) but outside the
+    stroke as set is refused at initialization, naming it and the stroke."""
     m = Instance("Mechanics", logging_on=True)
     m.fmu.setupExperiment(startTime=0.0)
     m.fmu.enterInitializationMode()
-    m.set_named({"initial.arm.length": 4.0})
+    m.set_named({"geometry.cylinders.tele.stroke": 0.8, "initial.tele.length": 2.6})
     assert fails(m.fmu.exitInitializationMode) == 3
-    assert "arm cylinder length" in m.errors() and "4" in m.errors()
+    assert "initial.tele.length = 2.6 m is outside [1.7569, 2.5569] m" in m.errors()
+    m.free()
+
+
+def test_initial_payload_above_the_capacity_is_refused():
+    """initial.payload may not exceed payload.capacity (each declared alone): refused, naming both."""
+    m = Instance("Mechanics", logging_on=True)
+    m.fmu.setupExperiment(startTime=0.0)
+    m.fmu.enterInitializationMode()
+    m.set_named({"payload.capacity": 1000.0, "initial.payload": 1200.0})
+    assert fails(m.fmu.exitInitializationMode) == 3
+    assert "initial.payload = 1200 kg is outside [0, 1000] kg" in m.errors()
     m.free()
 
 

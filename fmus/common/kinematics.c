@@ -50,8 +50,8 @@ typedef struct {
 } param_entry;
 
 #define PARAM(member, key, value, scale) {key, offsetof(exc_geometry, member), scale, value}
-#define SHAPE(member, key, value, description) PARAM(member, key, value, 1.0),
-#define SHAPE_POINT(member, key, macro, description) \
+#define SHAPE(member, key, value, lo, hi, description) PARAM(member, key, value, 1.0),
+#define SHAPE_POINT(member, key, macro, x_lo, x_hi, z_lo, z_hi, description) \
     PARAM(member.x, key "[0]", macro##_0, 1.0), PARAM(member.z, key "[1]", macro##_1, 1.0),
 
 static const param_entry params[] = {

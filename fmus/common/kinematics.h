@@ -80,32 +80,41 @@ typedef struct {
 } exc_geometry;
 
 /* The geometry's machine-file members, as X-macro lists for tables built from them (the library's
- * own by-name access, the Mechanics FMU's parameters). X(member, key, default, description) for a
- * scalar, POINT(member, key, default macro stem, description) for a point (key[0], key[1]); keys are
- * the dotted machine-file keys, defaults the generated machine_defaults.h macros, all in m. */
+ * own by-name access, the Mechanics FMU's parameters). X(member, key, default, lo, hi, description)
+ * for a scalar, POINT(member, key, default macro stem, x lo, x hi, z lo, z hi, description) for a
+ * point (key[0], key[1]); keys are the dotted machine-file keys, defaults the generated
+ * machine_defaults.h macros, all in m. [lo, hi]: the values over which the machine still works
+ * with the other members at the design (the Mechanics FMU's declared ranges), measured by
+ * studies/geometry_ranges.py: this library accepts the geometry (the hinge triangles one-to-one,
+ * the strokes inside the joint limits, the four-bar over its stroke) and every cylinder keeps at
+ * least half the design's least lever arm over its stroke, within 20 % of the design value (at
+ * least 0.1 m). The boom's and the arm's strokes map to within 0.01-0.09 deg of their structure
+ * stops (the theta2 and theta3 limits), which a design change would move along: measured with
+ * those stops 5 deg further out. The Mechanics FMU refuses a geometry whose strokes map past the
+ * machine's stops (validate()); the study's second table is what one member alone may change. */
 #define EXC_GEOMETRY_SHAPE(X, POINT)                                                                      \
-    X(d1, "dh.d1", EXC_MACHINE_DH_D1, "height of the boom foot pin C above the ground")                  \
-    X(a1, "dh.a1", EXC_MACHINE_DH_A1, "boom foot pin C ahead of the swing axis")                         \
-    X(a2, "dh.a2", EXC_MACHINE_DH_A2, "boom chord C->F")                                                 \
-    X(a3_retracted, "dh.a3_retracted", EXC_MACHINE_DH_A3_RETRACTED, "arm chord F->G, telescope retracted") \
-    X(a4, "dh.a4", EXC_MACHINE_DH_A4, "bucket pin G to tooth tip")                                       \
-    X(len_min[EXC_BOOM], "cylinders.boom.Lmin", EXC_MACHINE_CYLINDERS_BOOM_LMIN, "boom cylinder, shortest pin-to-pin length") \
-    X(stroke[EXC_BOOM], "cylinders.boom.stroke", EXC_MACHINE_CYLINDERS_BOOM_STROKE, "boom cylinder stroke")  \
-    X(len_min[EXC_ARM], "cylinders.arm.Lmin", EXC_MACHINE_CYLINDERS_ARM_LMIN, "arm cylinder, shortest pin-to-pin length") \
-    X(stroke[EXC_ARM], "cylinders.arm.stroke", EXC_MACHINE_CYLINDERS_ARM_STROKE, "arm cylinder stroke")      \
-    X(len_min[EXC_TELE], "cylinders.tele.Lmin", EXC_MACHINE_CYLINDERS_TELE_LMIN, "telescopic cylinder, shortest length") \
-    X(stroke[EXC_TELE], "cylinders.tele.stroke", EXC_MACHINE_CYLINDERS_TELE_STROKE, "telescopic cylinder stroke") \
-    X(len_min[EXC_BUCKET], "cylinders.bucket.Lmin", EXC_MACHINE_CYLINDERS_BUCKET_LMIN, "bucket cylinder, shortest pin-to-pin length") \
-    X(stroke[EXC_BUCKET], "cylinders.bucket.stroke", EXC_MACHINE_CYLINDERS_BUCKET_STROKE, "bucket cylinder stroke") \
-    POINT(A_in_upper, "points.A_in_upper", EXC_MACHINE_POINTS_A_IN_UPPER, "boom cylinder base pin, upper frame") \
-    POINT(B_in_boom, "points.B_in_boom", EXC_MACHINE_POINTS_B_IN_BOOM, "boom cylinder rod pin, boom frame")   \
-    POINT(D_in_boom, "points.D_in_boom", EXC_MACHINE_POINTS_D_IN_BOOM, "arm cylinder base pin, boom frame")   \
-    POINT(E_in_outer_arm, "points.E_in_outer_arm", EXC_MACHINE_POINTS_E_IN_OUTER_ARM, "arm cylinder rod pin, outer arm frame") \
-    POINT(H_in_inner_arm, "points.H_in_inner_arm", EXC_MACHINE_POINTS_H_IN_INNER_ARM, "bucket cylinder base pin, inner arm frame") \
-    POINT(K_in_inner_arm, "points.K_in_inner_arm", EXC_MACHINE_POINTS_K_IN_INNER_ARM, "rocker pivot, inner arm frame") \
-    POINT(L_in_bucket, "points.L_in_bucket", EXC_MACHINE_POINTS_L_IN_BUCKET, "link pin on the bucket, bucket frame") \
-    X(rocker_KJ, "points.rocker_KJ", EXC_MACHINE_POINTS_ROCKER_KJ, "rocker length K->J")                 \
-    X(link_JL, "points.link_JL", EXC_MACHINE_POINTS_LINK_JL, "link length J->L")
+    X(d1, "dh.d1", EXC_MACHINE_DH_D1, 1.919, 2.34, "height of the boom foot pin C above the ground")                  \
+    X(a1, "dh.a1", EXC_MACHINE_DH_A1, 0.1, 0.264, "boom foot pin C ahead of the swing axis")                         \
+    X(a2, "dh.a2", EXC_MACHINE_DH_A2, 5.641, 5.731, "boom chord C->F")                                                 \
+    X(a3_retracted, "dh.a3_retracted", EXC_MACHINE_DH_A3_RETRACTED, 1.76, 2.64, "arm chord F->G, telescope retracted") \
+    X(a4, "dh.a4", EXC_MACHINE_DH_A4, 1.2, 1.8, "bucket pin G to tooth tip")                                       \
+    X(len_min[EXC_BOOM], "cylinders.boom.Lmin", EXC_MACHINE_CYLINDERS_BOOM_LMIN, 1.808, 1.901, "boom cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_BOOM], "cylinders.boom.stroke", EXC_MACHINE_CYLINDERS_BOOM_STROKE, 1.068, 1.366, "boom cylinder stroke")  \
+    X(len_min[EXC_ARM], "cylinders.arm.Lmin", EXC_MACHINE_CYLINDERS_ARM_LMIN, 2.02, 2.109, "arm cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_ARM], "cylinders.arm.stroke", EXC_MACHINE_CYLINDERS_ARM_STROKE, 1.192, 1.499, "arm cylinder stroke")      \
+    X(len_min[EXC_TELE], "cylinders.tele.Lmin", EXC_MACHINE_CYLINDERS_TELE_LMIN, 1.4059, 2.1079, "telescopic cylinder, shortest length") \
+    X(stroke[EXC_TELE], "cylinders.tele.stroke", EXC_MACHINE_CYLINDERS_TELE_STROKE, 0.7363, 1.1043, "telescopic cylinder stroke") \
+    X(len_min[EXC_BUCKET], "cylinders.bucket.Lmin", EXC_MACHINE_CYLINDERS_BUCKET_LMIN, 1.44, 1.662, "bucket cylinder, shortest pin-to-pin length") \
+    X(stroke[EXC_BUCKET], "cylinders.bucket.stroke", EXC_MACHINE_CYLINDERS_BUCKET_STROKE, 0.896, 1.212, "bucket cylinder stroke") \
+    POINT(A_in_upper, "points.A_in_upper", EXC_MACHINE_POINTS_A_IN_UPPER, 0.486, 0.66, 0.92, 1.181, "boom cylinder base pin, upper frame") \
+    POINT(B_in_boom, "points.B_in_boom", EXC_MACHINE_POINTS_B_IN_BOOM, 2.2802, 2.3902, 0.7244, 0.8994, "boom cylinder rod pin, boom frame")   \
+    POINT(D_in_boom, "points.D_in_boom", EXC_MACHINE_POINTS_D_IN_BOOM, 3.019, 3.109, 0.504, 0.66, "arm cylinder base pin, boom frame")   \
+    POINT(E_in_outer_arm, "points.E_in_outer_arm", EXC_MACHINE_POINTS_E_IN_OUTER_ARM, -1.0182, -0.8372, 0.5033, 0.6223, "arm cylinder rod pin, outer arm frame") \
+    POINT(H_in_inner_arm, "points.H_in_inner_arm", EXC_MACHINE_POINTS_H_IN_INNER_ARM, -2.533, -2.306, 0.31, 0.51, "bucket cylinder base pin, inner arm frame") \
+    POINT(K_in_inner_arm, "points.K_in_inner_arm", EXC_MACHINE_POINTS_K_IN_INNER_ARM, -0.413, -0.24, -0.18, 0.02, "rocker pivot, inner arm frame") \
+    POINT(L_in_bucket, "points.L_in_bucket", EXC_MACHINE_POINTS_L_IN_BUCKET, 0.0732, 0.2732, 0.3584, 0.5584, "link pin on the bucket, bucket frame") \
+    X(rocker_KJ, "points.rocker_KJ", EXC_MACHINE_POINTS_ROCKER_KJ, 0.608, 0.816, "rocker length K->J")                 \
+    X(link_JL, "points.link_JL", EXC_MACHINE_POINTS_LINK_JL, 0.512, 0.768, "link length J->L")
 
 /* The machine compiled in from scenarios/machine.toml, derived and ready to use. */
 EXC_API int exc_geometry_default(exc_geometry *g, exc_violation *why);

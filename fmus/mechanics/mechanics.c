@@ -508,15 +508,41 @@ static int validate(const void *data, char *why, size_t why_size)
     exc_violation violation;
     double q[EXC_NQ];
     if (exc_geometry_derive(&body.geometry, &violation) != EXC_OK) {
-        snprintf(why, why_size, "the geometry parameters do not make a working machine: %s = %g is outside [%g, %g]",
-                 exc_quantity_name(violation.quantity), violation.value, violation.lo, violation.hi);
+        /* which parameters make the part that failed: each range is declared alone (README.md, "Ranges") */
+        const char *part = violation.quantity == EXC_QTY_THETA2
+                               ? "geometry.cylinders.boom.Lmin and .stroke, geometry.dh.a1, .d1, geometry.points.A_in_upper, "
+                                 ".B_in_boom: the boom stroke maps past the boom's structure stops"
+                           : violation.quantity == EXC_QTY_THETA3
+                               ? "geometry.cylinders.arm.Lmin and .stroke, geometry.dh.a2, geometry.points.D_in_boom, "
+                                 ".E_in_outer_arm: the arm stroke maps past the arm's structure stops"
+                               : "geometry.cylinders.bucket.Lmin and .stroke, geometry.points.H_in_inner_arm, "
+                                 ".K_in_inner_arm, .L_in_bucket, .rocker_KJ, .link_JL: the bucket four-bar or a hinge "
+                                 "triangle does not work over the stroke";
+        snprintf(why, why_size, "the geometry parameters do not make a working machine (%s): %s = %g is outside [%g, %g]",
+                 part, exc_quantity_name(violation.quantity), violation.value, violation.lo, violation.hi);
         return 1;
     }
-    if (exc_check_actuators(&body.geometry, m->initial, &violation) != EXC_OK ||
-        exc_actuators_to_joints(&body.geometry, m->initial, q, &violation) != EXC_OK) {
+    if (exc_check_actuators(&body.geometry, m->initial, &violation) != EXC_OK) {
+        /* the lengths' codes follow the cylinders in act order */
+        static const char *const initial_name[EXC_NACT] = {"initial.swing_angle", "initial.boom.length",
+                                                           "initial.arm.length", "initial.tele.length",
+                                                           "initial.bucket.length"};
+        const int c = violation.quantity >= EXC_QTY_LEN_BOOM ? EXC_BOOM + violation.quantity - EXC_QTY_LEN_BOOM
+                                                              : EXC_SWING;
+        snprintf(why, why_size, "%s = %g %s is outside [%g, %g] %s, the stroke as set", initial_name[c],
+                 violation.value, exc_quantity_unit(violation.quantity), violation.lo, violation.hi,
+                 exc_quantity_unit(violation.quantity));
+        return 1;
+    }
+    if (exc_actuators_to_joints(&body.geometry, m->initial, q, &violation) != EXC_OK) {
         snprintf(why, why_size, "initial pose: %s = %g %s is outside [%g, %g] %s", exc_quantity_name(violation.quantity),
                  violation.value, exc_quantity_unit(violation.quantity), violation.lo, violation.hi,
                  exc_quantity_unit(violation.quantity));
+        return 1;
+    }
+    if (m->initial_payload > m->payload_capacity) {
+        snprintf(why, why_size, "initial.payload = %g kg is outside [0, %g] kg, up to payload.capacity",
+                 m->initial_payload, m->payload_capacity);
         return 1;
     }
     return 0;
@@ -597,8 +623,8 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
 /* ---- the variables ----------------------------------------------------------------------------- */
 
 /* The geometry parameters come first, in the order of the shared list (kinematics.h). */
-#define COUNT_SCALAR(member, key, value, description) 0,
-#define COUNT_POINT(member, key, macro, description) 0, 0,
+#define COUNT_SCALAR(member, key, value, lo, hi, description) 0,
+#define COUNT_POINT(member, key, macro, x_lo, x_hi, z_lo, z_hi, description) 0, 0,
 enum { N_GEOMETRY = sizeof((char[]){EXC_GEOMETRY_SHAPE(COUNT_SCALAR, COUNT_POINT)}) };
 
 enum {
@@ -653,10 +679,11 @@ enum {
     REAL(name, unit, FMU_PARAMETER, FMU_FIXED, FMU_EXACT, start, range, member, description)
 #define INPUT(name, unit, start, member, description) \
     REAL(name, unit, FMU_INPUT, FMU_CONTINUOUS, FMU_INITIAL_NONE, start, NULL, member, description)
-#define GEOMETRY(member, key, value, description) PARAMETER("geometry." key, "m", value, NULL, body.geometry.member, description),
-#define GEOMETRY_POINT(member, key, macro, description)                                                        \
-    PARAMETER("geometry." key "[0]", "m", macro##_0, NULL, body.geometry.member.x, description ", x"),         \
-    PARAMETER("geometry." key "[1]", "m", macro##_1, NULL, body.geometry.member.z, description ", z"),
+#define GEOMETRY(member, key, value, lo, hi, description) \
+    PARAMETER("geometry." key, "m", value, FMU_BETWEEN(lo, hi), body.geometry.member, description),
+#define GEOMETRY_POINT(member, key, macro, x_lo, x_hi, z_lo, z_hi, description)                                    \
+    PARAMETER("geometry." key "[0]", "m", macro##_0, FMU_BETWEEN(x_lo, x_hi), body.geometry.member.x, description ", x"), \
+    PARAMETER("geometry." key "[1]", "m", macro##_1, FMU_BETWEEN(z_lo, z_hi), body.geometry.member.z, description ", z"),
 
 /* What the initial state follows from, and what every output follows from while running. */
 #define INITIAL_POSE VR_INITIAL_SWING, VR_INITIAL_BOOM, VR_INITIAL_ARM, VR_INITIAL_TELE, VR_INITIAL_BUCKET
@@ -684,13 +711,14 @@ enum {
     REAL(name, unit, FMU_CALCULATED_PARAMETER, FMU_FIXED, FMU_CALCULATED, 0.0, NULL, member, description)
 #define COUNT_PARAMETER(name, c, description)                                                                  \
     {name, description, NULL, FMU_INTEGER, FMU_PARAMETER, FMU_FIXED, FMU_EXACT, EXC_MACHINE_CYLINDERS_##c##_COUNT, \
-     FMU_AT_LEAST(1.0), 0.0, offsetof(mechanics, count[EXC_##c]), NULL, NULL, NULL}
+     FMU_BETWEEN(1.0, 3.0), 0.0, offsetof(mechanics, count[EXC_##c]), NULL, NULL, NULL}
 #define STOP_STIFFNESS_DESCRIPTION                                                                           \
     "end stop stiffness at both stroke ends, count * pump.relief_pressure * (pi/4) bore^2 / end_stop.penetration"
 #define HOLDING_DESCRIPTION "force of all cylinders that holds the initial pose at rest (initial payload), + pushes out"
 
-#define MASS FMU_AT_LEAST(0.0)
-#define POSITIVE FMU_ABOVE(0.0)
+/* Ranges: fmus/mechanics/README.md, "Ranges". An initial length: the design stroke (validate()
+ * checks it against the stroke as set). */
+#define STROKE(c) FMU_BETWEEN(EXC_MACHINE_CYLINDERS_##c##_LMIN, EXC_MACHINE_CYLINDERS_##c##_LMIN + EXC_MACHINE_CYLINDERS_##c##_STROKE)
 
 static const fmu_variable variables[VR_COUNT] = {
     EXC_GEOMETRY_SHAPE(GEOMETRY, GEOMETRY_POINT)
@@ -760,74 +788,74 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_KINETIC] = OUTPUT("energy.kinetic", "J", kinetic, "kinetic energy of the attachment and upper frame"),
     [VR_POTENTIAL] = OUTPUT("energy.potential", "J", potential, "potential energy, zero at ground level"),
 
-    [VR_GRAVITY] = PARAMETER("environment.gravity", "m/s2", EXC_MACHINE_ENVIRONMENT_GRAVITY, MASS, body.gravity, "gravitational acceleration"),
-    [VR_UPPER_INERTIA] = PARAMETER("upper.inertia", "kg.m2", EXC_MACHINE_BODIES_UPPER_INERTIA_SWING_AXIS, MASS, body.upper_inertia, "upper frame, about the swing axis"),
-    [VR_BOOM_MASS] = PARAMETER("boom.mass", "kg", EXC_MACHINE_BODIES_BOOM_MASS, MASS, body.boom.mass, "boom mass"),
-    [VR_BOOM_COM_X] = PARAMETER("boom.com[0]", "m", EXC_MACHINE_BODIES_BOOM_COM_0, NULL, body.boom.com.x, "boom centre of mass, boom frame x"),
-    [VR_BOOM_COM_Z] = PARAMETER("boom.com[1]", "m", EXC_MACHINE_BODIES_BOOM_COM_1, NULL, body.boom.com.z, "boom centre of mass, boom frame z"),
-    [VR_BOOM_INERTIA] = PARAMETER("boom.inertia", "kg.m2", EXC_MACHINE_BODIES_BOOM_INERTIA, MASS, body.boom.inertia, "boom inertia about its centre of mass"),
-    [VR_OUTER_MASS] = PARAMETER("outer_arm.mass", "kg", EXC_MACHINE_BODIES_OUTER_ARM_MASS, MASS, body.outer_arm.mass, "outer arm mass"),
-    [VR_OUTER_COM_X] = PARAMETER("outer_arm.com[0]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_0, NULL, body.outer_arm.com.x, "outer arm centre of mass, x"),
-    [VR_OUTER_COM_Z] = PARAMETER("outer_arm.com[1]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_1, NULL, body.outer_arm.com.z, "outer arm centre of mass, z"),
-    [VR_OUTER_INERTIA] = PARAMETER("outer_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_OUTER_ARM_INERTIA, MASS, body.outer_arm.inertia, "outer arm inertia about its centre of mass"),
-    [VR_INNER_MASS] = PARAMETER("inner_arm.mass", "kg", EXC_MACHINE_BODIES_INNER_ARM_MASS, MASS, body.inner_arm.mass, "sliding inner arm mass"),
-    [VR_INNER_COM_X] = PARAMETER("inner_arm.com[0]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_0, NULL, body.inner_arm.com.x, "inner arm centre of mass, x"),
-    [VR_INNER_COM_Z] = PARAMETER("inner_arm.com[1]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_1, NULL, body.inner_arm.com.z, "inner arm centre of mass, z"),
-    [VR_INNER_INERTIA] = PARAMETER("inner_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_INNER_ARM_INERTIA, MASS, body.inner_arm.inertia, "inner arm inertia about its centre of mass"),
-    [VR_BUCKET_MASS] = PARAMETER("bucket.mass", "kg", EXC_MACHINE_BODIES_BUCKET_MASS, MASS, body.bucket.mass, "bucket mass (empty)"),
-    [VR_BUCKET_COM_X] = PARAMETER("bucket.com[0]", "m", EXC_MACHINE_BODIES_BUCKET_COM_0, NULL, body.bucket.com.x, "bucket centre of mass, x"),
-    [VR_BUCKET_COM_Z] = PARAMETER("bucket.com[1]", "m", EXC_MACHINE_BODIES_BUCKET_COM_1, NULL, body.bucket.com.z, "bucket centre of mass, z"),
-    [VR_BUCKET_INERTIA] = PARAMETER("bucket.inertia", "kg.m2", EXC_MACHINE_BODIES_BUCKET_INERTIA, MASS, body.bucket.inertia, "bucket inertia about its centre of mass"),
-    [VR_ROCKER_MASS] = PARAMETER("rocker.mass", "kg", EXC_MACHINE_BODIES_ROCKER_MASS, MASS, body.rocker_mass, "rocker mass (slender rod K-J)"),
-    [VR_LINK_MASS] = PARAMETER("link.mass", "kg", EXC_MACHINE_BODIES_LINK_MASS, MASS, body.link_mass, "connecting link mass (slender rod J-L)"),
-    [VR_CYL_MASS_BOOM] = PARAMETER("boom.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BOOM_MASS, MASS, cylinder_mass[EXC_BOOM], "mass of each boom cylinder (boom.count of them), half at each pin"),
-    [VR_CYL_MASS_ARM] = PARAMETER("arm.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_ARM_MASS, MASS, cylinder_mass[EXC_ARM], "mass of each arm cylinder (arm.count of them), half at each pin"),
-    [VR_CYL_MASS_TELE] = PARAMETER("tele.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_TELE_MASS, MASS, cylinder_mass[EXC_TELE], "mass of each telescopic cylinder (tele.count of them), half on each arm"),
-    [VR_CYL_MASS_BUCKET] = PARAMETER("bucket.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BUCKET_MASS, MASS, cylinder_mass[EXC_BUCKET], "mass of each bucket cylinder (bucket.count of them), half at each pin"),
-    [VR_PAYLOAD_COM_X] = PARAMETER("payload.com[0]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_0, NULL, body.payload_com.x, "payload centre of mass, bucket frame x"),
-    [VR_PAYLOAD_COM_Z] = PARAMETER("payload.com[1]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_1, NULL, body.payload_com.z, "payload centre of mass, bucket frame z"),
-    [VR_PAYLOAD_CAPACITY] = PARAMETER("payload.capacity", "kg", EXC_MACHINE_BODIES_PAYLOAD_MAX_MASS, POSITIVE, payload_capacity, "largest payload (heaped bucket)"),
-    [VR_DUMP_ANGLE] = PARAMETER("payload.dump_angle", "rad", EXC_MACHINE_MECHANICS_DUMP_ANGLE_DEG * DEG, NULL, dump_angle, "the bucket empties with theta4 above this"),
-    [VR_DUMP_TIME] = PARAMETER("payload.dump_time", "s", EXC_MACHINE_MECHANICS_DUMP_TIME, POSITIVE, dump_time, "time constant of emptying"),
-    [VR_FRICTION_PRELOAD] = PARAMETER("friction.coulomb_preload", "N", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRELOAD, MASS, friction.coulomb_preload, "seal Coulomb force at zero pressure, per cylinder"),
-    [VR_FRICTION_PRESSURE] = PARAMETER("friction.coulomb_pressure_coeff", "N/Pa", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRESSURE_COEFF, MASS, friction.coulomb_pressure_coeff, "seal Coulomb force per Pa of the two chamber pressures"),
-    [VR_FRICTION_BREAKAWAY] = PARAMETER("friction.breakaway_ratio", "1", EXC_MACHINE_HYDRAULICS_FRICTION_BREAKAWAY_RATIO, FMU_AT_LEAST(1.0), friction.breakaway_ratio, "breakaway over Coulomb force"),
-    [VR_FRICTION_STRIBECK] = PARAMETER("friction.stribeck_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_STRIBECK_VELOCITY, POSITIVE, friction.stribeck_velocity, "speed over which breakaway falls to Coulomb"),
-    [VR_FRICTION_VISCOUS] = PARAMETER("friction.viscous", "N.s/m", EXC_MACHINE_HYDRAULICS_FRICTION_VISCOUS, MASS, friction.viscous, "viscous friction per cylinder"),
-    [VR_FRICTION_SMOOTHING] = PARAMETER("friction.smoothing_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_SMOOTHING_VELOCITY, POSITIVE, friction.smoothing_velocity, "below this speed friction goes linearly through zero"),
-    [VR_FRICTION_MAX_DAMPING] = PARAMETER("friction.max_damping", "N.s/m", EXC_MACHINE_MECHANICS_FRICTION_MAX_DAMPING, POSITIVE, friction.max_damping, "near zero speed a seal acts at most this stiffly (per cylinder)"),
+    [VR_GRAVITY] = PARAMETER("environment.gravity", "m/s2", EXC_MACHINE_ENVIRONMENT_GRAVITY, FMU_BETWEEN(9.7, 9.9), body.gravity, "gravitational acceleration"),
+    [VR_UPPER_INERTIA] = PARAMETER("upper.inertia", "kg.m2", EXC_MACHINE_BODIES_UPPER_INERTIA_SWING_AXIS, FMU_BETWEEN(5e3, 1e5), body.upper_inertia, "upper frame, about the swing axis"),
+    [VR_BOOM_MASS] = PARAMETER("boom.mass", "kg", EXC_MACHINE_BODIES_BOOM_MASS, FMU_BETWEEN(300.0, 4000.0), body.boom.mass, "boom mass"),
+    [VR_BOOM_COM_X] = PARAMETER("boom.com[0]", "m", EXC_MACHINE_BODIES_BOOM_COM_0, FMU_BETWEEN(1.5, 3.5), body.boom.com.x, "boom centre of mass, boom frame x"),
+    [VR_BOOM_COM_Z] = PARAMETER("boom.com[1]", "m", EXC_MACHINE_BODIES_BOOM_COM_1, FMU_BETWEEN(-0.2, 0.8), body.boom.com.z, "boom centre of mass, boom frame z"),
+    [VR_BOOM_INERTIA] = PARAMETER("boom.inertia", "kg.m2", EXC_MACHINE_BODIES_BOOM_INERTIA, FMU_BETWEEN(500.0, 15e3), body.boom.inertia, "boom inertia about its centre of mass"),
+    [VR_OUTER_MASS] = PARAMETER("outer_arm.mass", "kg", EXC_MACHINE_BODIES_OUTER_ARM_MASS, FMU_BETWEEN(100.0, 1500.0), body.outer_arm.mass, "outer arm mass"),
+    [VR_OUTER_COM_X] = PARAMETER("outer_arm.com[0]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_0, FMU_BETWEEN(-0.5, 1.5), body.outer_arm.com.x, "outer arm centre of mass, x"),
+    [VR_OUTER_COM_Z] = PARAMETER("outer_arm.com[1]", "m", EXC_MACHINE_BODIES_OUTER_ARM_COM_1, FMU_BETWEEN(-0.3, 0.3), body.outer_arm.com.z, "outer arm centre of mass, z"),
+    [VR_OUTER_INERTIA] = PARAMETER("outer_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_OUTER_ARM_INERTIA, FMU_BETWEEN(50.0, 1000.0), body.outer_arm.inertia, "outer arm inertia about its centre of mass"),
+    [VR_INNER_MASS] = PARAMETER("inner_arm.mass", "kg", EXC_MACHINE_BODIES_INNER_ARM_MASS, FMU_BETWEEN(80.0, 1000.0), body.inner_arm.mass, "sliding inner arm mass"),
+    [VR_INNER_COM_X] = PARAMETER("inner_arm.com[0]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_0, FMU_BETWEEN(-2.0, -0.2), body.inner_arm.com.x, "inner arm centre of mass, x"),
+    [VR_INNER_COM_Z] = PARAMETER("inner_arm.com[1]", "m", EXC_MACHINE_BODIES_INNER_ARM_COM_1, FMU_BETWEEN(-0.2, 0.2), body.inner_arm.com.z, "inner arm centre of mass, z"),
+    [VR_INNER_INERTIA] = PARAMETER("inner_arm.inertia", "kg.m2", EXC_MACHINE_BODIES_INNER_ARM_INERTIA, FMU_BETWEEN(40.0, 700.0), body.inner_arm.inertia, "inner arm inertia about its centre of mass"),
+    [VR_BUCKET_MASS] = PARAMETER("bucket.mass", "kg", EXC_MACHINE_BODIES_BUCKET_MASS, FMU_BETWEEN(100.0, 2000.0), body.bucket.mass, "bucket mass (empty)"),
+    [VR_BUCKET_COM_X] = PARAMETER("bucket.com[0]", "m", EXC_MACHINE_BODIES_BUCKET_COM_0, FMU_BETWEEN(0.2, 1.0), body.bucket.com.x, "bucket centre of mass, x"),
+    [VR_BUCKET_COM_Z] = PARAMETER("bucket.com[1]", "m", EXC_MACHINE_BODIES_BUCKET_COM_1, FMU_BETWEEN(-0.1, 0.6), body.bucket.com.z, "bucket centre of mass, z"),
+    [VR_BUCKET_INERTIA] = PARAMETER("bucket.inertia", "kg.m2", EXC_MACHINE_BODIES_BUCKET_INERTIA, FMU_BETWEEN(20.0, 500.0), body.bucket.inertia, "bucket inertia about its centre of mass"),
+    [VR_ROCKER_MASS] = PARAMETER("rocker.mass", "kg", EXC_MACHINE_BODIES_ROCKER_MASS, FMU_BETWEEN(5.0, 150.0), body.rocker_mass, "rocker mass (slender rod K-J)"),
+    [VR_LINK_MASS] = PARAMETER("link.mass", "kg", EXC_MACHINE_BODIES_LINK_MASS, FMU_BETWEEN(5.0, 150.0), body.link_mass, "connecting link mass (slender rod J-L)"),
+    [VR_CYL_MASS_BOOM] = PARAMETER("boom.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BOOM_MASS, FMU_BETWEEN(30.0, 500.0), cylinder_mass[EXC_BOOM], "mass of each boom cylinder (boom.count of them), half at each pin"),
+    [VR_CYL_MASS_ARM] = PARAMETER("arm.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_ARM_MASS, FMU_BETWEEN(30.0, 600.0), cylinder_mass[EXC_ARM], "mass of each arm cylinder (arm.count of them), half at each pin"),
+    [VR_CYL_MASS_TELE] = PARAMETER("tele.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_TELE_MASS, FMU_BETWEEN(20.0, 400.0), cylinder_mass[EXC_TELE], "mass of each telescopic cylinder (tele.count of them), half on each arm"),
+    [VR_CYL_MASS_BUCKET] = PARAMETER("bucket.cylinder_mass", "kg", EXC_MACHINE_CYLINDERS_BUCKET_MASS, FMU_BETWEEN(20.0, 400.0), cylinder_mass[EXC_BUCKET], "mass of each bucket cylinder (bucket.count of them), half at each pin"),
+    [VR_PAYLOAD_COM_X] = PARAMETER("payload.com[0]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_0, FMU_BETWEEN(0.3, 1.2), body.payload_com.x, "payload centre of mass, bucket frame x"),
+    [VR_PAYLOAD_COM_Z] = PARAMETER("payload.com[1]", "m", EXC_MACHINE_BODIES_PAYLOAD_COM_IN_BUCKET_1, FMU_BETWEEN(0.0, 0.6), body.payload_com.z, "payload centre of mass, bucket frame z"),
+    [VR_PAYLOAD_CAPACITY] = PARAMETER("payload.capacity", "kg", EXC_MACHINE_BODIES_PAYLOAD_MAX_MASS, FMU_BETWEEN(50.0, 3600.0), payload_capacity, "largest payload (heaped bucket)"),
+    [VR_DUMP_ANGLE] = PARAMETER("payload.dump_angle", "rad", EXC_MACHINE_MECHANICS_DUMP_ANGLE_DEG * DEG, FMU_BETWEEN(-PI, PI), dump_angle, "the bucket empties with theta4 above this"),
+    [VR_DUMP_TIME] = PARAMETER("payload.dump_time", "s", EXC_MACHINE_MECHANICS_DUMP_TIME, FMU_BETWEEN(0.05, 10.0), dump_time, "time constant of emptying"),
+    [VR_FRICTION_PRELOAD] = PARAMETER("friction.coulomb_preload", "N", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRELOAD, FMU_BETWEEN(0.0, 5000.0), friction.coulomb_preload, "seal Coulomb force at zero pressure, per cylinder"),
+    [VR_FRICTION_PRESSURE] = PARAMETER("friction.coulomb_pressure_coeff", "N/Pa", EXC_MACHINE_HYDRAULICS_FRICTION_COULOMB_PRESSURE_COEFF, FMU_BETWEEN(0.0, 5e-4), friction.coulomb_pressure_coeff, "seal Coulomb force per Pa of the two chamber pressures"),
+    [VR_FRICTION_BREAKAWAY] = PARAMETER("friction.breakaway_ratio", "1", EXC_MACHINE_HYDRAULICS_FRICTION_BREAKAWAY_RATIO, FMU_BETWEEN(1.0, 3.0), friction.breakaway_ratio, "breakaway over Coulomb force"),
+    [VR_FRICTION_STRIBECK] = PARAMETER("friction.stribeck_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_STRIBECK_VELOCITY, FMU_BETWEEN(1e-3, 0.1), friction.stribeck_velocity, "speed over which breakaway falls to Coulomb"),
+    [VR_FRICTION_VISCOUS] = PARAMETER("friction.viscous", "N.s/m", EXC_MACHINE_HYDRAULICS_FRICTION_VISCOUS, FMU_BETWEEN(0.0, 5e4), friction.viscous, "viscous friction per cylinder"),
+    [VR_FRICTION_SMOOTHING] = PARAMETER("friction.smoothing_velocity", "m/s", EXC_MACHINE_HYDRAULICS_FRICTION_SMOOTHING_VELOCITY, FMU_BETWEEN(1e-4, 1e-2), friction.smoothing_velocity, "below this speed friction goes linearly through zero"),
+    [VR_FRICTION_MAX_DAMPING] = PARAMETER("friction.max_damping", "N.s/m", EXC_MACHINE_MECHANICS_FRICTION_MAX_DAMPING, FMU_BETWEEN(1e5, 1e7), friction.max_damping, "near zero speed a seal acts at most this stiffly (per cylinder)"),
     [VR_STOP_K_BOOM] = CALCULATED("boom.end_stop_stiffness", "N/m", stop[EXC_BOOM].stiffness, STOP_STIFFNESS_DESCRIPTION),
     [VR_STOP_K_ARM] = CALCULATED("arm.end_stop_stiffness", "N/m", stop[EXC_ARM].stiffness, STOP_STIFFNESS_DESCRIPTION),
     [VR_STOP_K_TELE] = CALCULATED("tele.end_stop_stiffness", "N/m", stop[EXC_TELE].stiffness, STOP_STIFFNESS_DESCRIPTION),
     [VR_STOP_K_BUCKET] = CALCULATED("bucket.end_stop_stiffness", "N/m", stop[EXC_BUCKET].stiffness, STOP_STIFFNESS_DESCRIPTION),
-    [VR_STOP_C_BOOM] = PARAMETER("boom.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_BOOM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
-    [VR_STOP_C_ARM] = PARAMETER("arm.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_ARM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
-    [VR_STOP_C_TELE] = PARAMETER("tele.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_TELE].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
-    [VR_STOP_C_BUCKET] = PARAMETER("bucket.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, MASS, stop[EXC_BUCKET].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
-    [VR_SOIL_DENSITY] = PARAMETER("soil.density", "kg/m3", EXC_MACHINE_SOIL_DENSITY, MASS, soil.density, "soil bulk density"),
-    [VR_SOIL_COHESION] = PARAMETER("soil.cohesion", "Pa", EXC_MACHINE_SOIL_COHESION, MASS, soil.cohesion, "soil cohesion"),
-    [VR_SOIL_FRICTION] = PARAMETER("soil.friction_angle", "rad", EXC_MACHINE_SOIL_FRICTION_ANGLE_DEG * DEG, FMU_BETWEEN(0.0, 1.4), soil.friction_angle, "internal friction angle"),
-    [VR_SOIL_METAL_FRICTION] = PARAMETER("soil.metal_friction_angle", "rad", EXC_MACHINE_SOIL_SOIL_METAL_FRICTION_DEG * DEG, FMU_BETWEEN(0.0, 1.4), soil.metal_friction, "soil-tool friction angle"),
-    [VR_SOIL_ADHESION] = PARAMETER("soil.adhesion", "Pa", EXC_MACHINE_SOIL_ADHESION, MASS, soil.adhesion, "soil-tool adhesion"),
-    [VR_SOIL_SURCHARGE] = PARAMETER("soil.surcharge", "Pa", EXC_MACHINE_SOIL_SURCHARGE, MASS, soil.surcharge, "surcharge pressure on the surface"),
-    [VR_SOIL_WIDTH] = PARAMETER("soil.cutting_width", "m", EXC_MACHINE_BODIES_BUCKET_WIDTH, POSITIVE, soil.width, "cutting width (the bucket's)"),
-    [VR_SOIL_MAX_DAMPING] = PARAMETER("soil.max_damping", "N.s/m", EXC_MACHINE_MECHANICS_SOIL_MAX_DAMPING, POSITIVE, soil.max_damping, "the soil acts at most this stiffly below the smoothing speed"),
-    [VR_SOIL_SMOOTHING] = PARAMETER("soil.smoothing_velocity", "m/s", EXC_MACHINE_MECHANICS_SOIL_SMOOTHING_VELOCITY, POSITIVE, soil.smoothing_velocity, "the soil force fades in over this tip speed"),
+    [VR_STOP_C_BOOM] = PARAMETER("boom.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, FMU_BETWEEN(0.0, 2.0), stop[EXC_BOOM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_ARM] = PARAMETER("arm.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, FMU_BETWEEN(0.0, 2.0), stop[EXC_ARM].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_TELE] = PARAMETER("tele.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, FMU_BETWEEN(0.0, 2.0), stop[EXC_TELE].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_STOP_C_BUCKET] = PARAMETER("bucket.end_stop_damping_ratio", "1", EXC_MACHINE_MECHANICS_END_STOP_DAMPING_RATIO, FMU_BETWEEN(0.0, 2.0), stop[EXC_BUCKET].damping_ratio, "end stop damping, fraction of critical for the driven mass"),
+    [VR_SOIL_DENSITY] = PARAMETER("soil.density", "kg/m3", EXC_MACHINE_SOIL_DENSITY, FMU_BETWEEN(1000.0, 2400.0), soil.density, "soil bulk density"),
+    [VR_SOIL_COHESION] = PARAMETER("soil.cohesion", "Pa", EXC_MACHINE_SOIL_COHESION, FMU_BETWEEN(0.0, 1.5e5), soil.cohesion, "soil cohesion"),
+    [VR_SOIL_FRICTION] = PARAMETER("soil.friction_angle", "rad", EXC_MACHINE_SOIL_FRICTION_ANGLE_DEG * DEG, FMU_BETWEEN(0.0, 0.8), soil.friction_angle, "internal friction angle"),
+    [VR_SOIL_METAL_FRICTION] = PARAMETER("soil.metal_friction_angle", "rad", EXC_MACHINE_SOIL_SOIL_METAL_FRICTION_DEG * DEG, FMU_BETWEEN(0.0, 0.7), soil.metal_friction, "soil-tool friction angle"),
+    [VR_SOIL_ADHESION] = PARAMETER("soil.adhesion", "Pa", EXC_MACHINE_SOIL_ADHESION, FMU_BETWEEN(0.0, 1e5), soil.adhesion, "soil-tool adhesion"),
+    [VR_SOIL_SURCHARGE] = PARAMETER("soil.surcharge", "Pa", EXC_MACHINE_SOIL_SURCHARGE, FMU_BETWEEN(0.0, 5e4), soil.surcharge, "surcharge pressure on the surface"),
+    [VR_SOIL_WIDTH] = PARAMETER("soil.cutting_width", "m", EXC_MACHINE_BODIES_BUCKET_WIDTH, FMU_BETWEEN(0.2, 2.0), soil.width, "cutting width (the bucket's)"),
+    [VR_SOIL_MAX_DAMPING] = PARAMETER("soil.max_damping", "N.s/m", EXC_MACHINE_MECHANICS_SOIL_MAX_DAMPING, FMU_BETWEEN(2e4, 2e6), soil.max_damping, "the soil acts at most this stiffly below the smoothing speed"),
+    [VR_SOIL_SMOOTHING] = PARAMETER("soil.smoothing_velocity", "m/s", EXC_MACHINE_MECHANICS_SOIL_SMOOTHING_VELOCITY, FMU_BETWEEN(1e-3, 0.1), soil.smoothing_velocity, "the soil force fades in over this tip speed"),
 #define PROFILE(i)                                                                                               \
-    [VR_PROFILE_X0 + i] = PARAMETER("soil.profile_x[" #i "]", "m", 0.0, NULL, soil.profile_x[i],               \
+    [VR_PROFILE_X0 + i] = PARAMETER("soil.profile_x[" #i "]", "m", 0.0, FMU_BETWEEN(-20.0, 20.0), soil.profile_x[i],               \
                                     "ground profile point, world x (a point not right of the one before ends the profile)"), \
-    [VR_PROFILE_Z0 + i] = PARAMETER("soil.profile_z[" #i "]", "m", EXC_MACHINE_SOIL_GROUND_HEIGHT, NULL, soil.profile_z[i], \
+    [VR_PROFILE_Z0 + i] = PARAMETER("soil.profile_z[" #i "]", "m", EXC_MACHINE_SOIL_GROUND_HEIGHT, FMU_BETWEEN(-10.0, 10.0), soil.profile_z[i], \
                                     "ground profile point, height")
     PROFILE(0), PROFILE(1), PROFILE(2), PROFILE(3), PROFILE(4), PROFILE(5), PROFILE(6), PROFILE(7),
-    [VR_INITIAL_SWING] = PARAMETER("initial.swing_angle", "rad", 0.0, NULL, initial[EXC_SWING], "initial upper-frame angle"),
-    [VR_INITIAL_BOOM] = PARAMETER("initial.boom.length", "m", EXC_MACHINE_CYLINDERS_BOOM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BOOM_STROKE, NULL, initial[EXC_BOOM], "initial boom cylinder length"),
-    [VR_INITIAL_ARM] = PARAMETER("initial.arm.length", "m", EXC_MACHINE_CYLINDERS_ARM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_ARM_STROKE, NULL, initial[EXC_ARM], "initial arm cylinder length"),
-    [VR_INITIAL_TELE] = PARAMETER("initial.tele.length", "m", EXC_MACHINE_CYLINDERS_TELE_LMIN, NULL, initial[EXC_TELE], "initial telescopic cylinder length"),
-    [VR_INITIAL_BUCKET] = PARAMETER("initial.bucket.length", "m", EXC_MACHINE_CYLINDERS_BUCKET_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BUCKET_STROKE, NULL, initial[EXC_BUCKET], "initial bucket cylinder length"),
-    [VR_INITIAL_PAYLOAD] = PARAMETER("initial.payload", "kg", 0.0, MASS, initial_payload, "soil in the bucket at the start"),
-    [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, MASS, tank_pressure, "pressure at which a chamber adds no seal friction"),
+    [VR_INITIAL_SWING] = PARAMETER("initial.swing_angle", "rad", 0.0, FMU_BETWEEN(-PI, PI), initial[EXC_SWING], "initial upper-frame angle"),
+    [VR_INITIAL_BOOM] = PARAMETER("initial.boom.length", "m", EXC_MACHINE_CYLINDERS_BOOM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BOOM_STROKE, STROKE(BOOM), initial[EXC_BOOM], "initial boom cylinder length"),
+    [VR_INITIAL_ARM] = PARAMETER("initial.arm.length", "m", EXC_MACHINE_CYLINDERS_ARM_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_ARM_STROKE, STROKE(ARM), initial[EXC_ARM], "initial arm cylinder length"),
+    [VR_INITIAL_TELE] = PARAMETER("initial.tele.length", "m", EXC_MACHINE_CYLINDERS_TELE_LMIN, STROKE(TELE), initial[EXC_TELE], "initial telescopic cylinder length"),
+    [VR_INITIAL_BUCKET] = PARAMETER("initial.bucket.length", "m", EXC_MACHINE_CYLINDERS_BUCKET_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BUCKET_STROKE, STROKE(BUCKET), initial[EXC_BUCKET], "initial bucket cylinder length"),
+    [VR_INITIAL_PAYLOAD] = PARAMETER("initial.payload", "kg", 0.0, FMU_BETWEEN(0.0, 3600.0), initial_payload, "soil in the bucket at the start"),
+    [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, FMU_BETWEEN(0.5e5, 5e5), tank_pressure, "pressure at which a chamber adds no seal friction"),
     [VR_TOLERANCE] = PARAMETER("solver.relative_tolerance", "1", EXC_MACHINE_MECHANICS_SOLVER_RELATIVE_TOLERANCE, FMU_BETWEEN(1e-14, 1e-2), tolerance, "largest relative tolerance of the integrator"),
-    [VR_MAX_STEP] = PARAMETER("solver.max_step", "s", EXC_MACHINE_MECHANICS_SOLVER_MAX_STEP, POSITIVE, max_step, "largest integrator step"),
+    [VR_MAX_STEP] = PARAMETER("solver.max_step", "s", EXC_MACHINE_MECHANICS_SOLVER_MAX_STEP, FMU_BETWEEN(1e-5, 1e-2), max_step, "largest integrator step"),
     [VR_METHOD] = {"solver.method", "integrator: 0 Bogacki-Shampine 3(2), 1 Dormand-Prince 5(4) (both explicit, "
                    "with step control)", NULL, FMU_INTEGER, FMU_PARAMETER, FMU_FIXED, FMU_EXACT,
                    EXC_MACHINE_MECHANICS_SOLVER_METHOD, FMU_BETWEEN(0.0, 1.0), 0.0, offsetof(mechanics, method), NULL,
@@ -839,12 +867,12 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_COUNT_ARM] = COUNT_PARAMETER("arm.count", ARM, "arm cylinders in parallel (seal friction, end stop)"),
     [VR_COUNT_TELE] = COUNT_PARAMETER("tele.count", TELE, "telescopic cylinders in parallel (seal friction, end stop)"),
     [VR_COUNT_BUCKET] = COUNT_PARAMETER("bucket.count", BUCKET, "bucket cylinders in parallel (seal friction, end stop)"),
-    [VR_BORE_BOOM] = PARAMETER("boom.bore", "m", EXC_MACHINE_CYLINDERS_BOOM_BORE, POSITIVE, bore[EXC_BOOM], "boom piston diameter (end stop)"),
-    [VR_BORE_ARM] = PARAMETER("arm.bore", "m", EXC_MACHINE_CYLINDERS_ARM_BORE, POSITIVE, bore[EXC_ARM], "arm piston diameter (end stop)"),
-    [VR_BORE_TELE] = PARAMETER("tele.bore", "m", EXC_MACHINE_CYLINDERS_TELE_BORE, POSITIVE, bore[EXC_TELE], "telescopic piston diameter (end stop)"),
-    [VR_BORE_BUCKET] = PARAMETER("bucket.bore", "m", EXC_MACHINE_CYLINDERS_BUCKET_BORE, POSITIVE, bore[EXC_BUCKET], "bucket piston diameter (end stop)"),
-    [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure", "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, POSITIVE, relief_pressure, "main relief setting, absolute: on all cap sides the largest cylinder force (end stop)"),
-    [VR_STOP_PENETRATION] = PARAMETER("end_stop.penetration", "m", EXC_MACHINE_MECHANICS_END_STOP_PENETRATION, POSITIVE, end_stop_penetration, "how far an end stop yields to the largest cylinder force"),
+    [VR_BORE_BOOM] = PARAMETER("boom.bore", "m", EXC_MACHINE_CYLINDERS_BOOM_BORE, FMU_BETWEEN(0.05, 0.25), bore[EXC_BOOM], "boom piston diameter (end stop)"),
+    [VR_BORE_ARM] = PARAMETER("arm.bore", "m", EXC_MACHINE_CYLINDERS_ARM_BORE, FMU_BETWEEN(0.05, 0.25), bore[EXC_ARM], "arm piston diameter (end stop)"),
+    [VR_BORE_TELE] = PARAMETER("tele.bore", "m", EXC_MACHINE_CYLINDERS_TELE_BORE, FMU_BETWEEN(0.04, 0.2), bore[EXC_TELE], "telescopic piston diameter (end stop)"),
+    [VR_BORE_BUCKET] = PARAMETER("bucket.bore", "m", EXC_MACHINE_CYLINDERS_BUCKET_BORE, FMU_BETWEEN(0.04, 0.2), bore[EXC_BUCKET], "bucket piston diameter (end stop)"),
+    [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure", "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, FMU_BETWEEN(1e7, 4.5e7), relief_pressure, "main relief setting, absolute: on all cap sides the largest cylinder force (end stop)"),
+    [VR_STOP_PENETRATION] = PARAMETER("end_stop.penetration", "m", EXC_MACHINE_MECHANICS_END_STOP_PENETRATION, FMU_BETWEEN(1e-3, 5e-3), end_stop_penetration, "how far an end stop yields to the largest cylinder force"),
     [VR_HOLDING_BOOM] = CALCULATED("boom.holding_force", "N", holding[EXC_BOOM], HOLDING_DESCRIPTION),
     [VR_HOLDING_ARM] = CALCULATED("arm.holding_force", "N", holding[EXC_ARM], HOLDING_DESCRIPTION),
     [VR_HOLDING_TELE] = CALCULATED("tele.holding_force", "N", holding[EXC_TELE], HOLDING_DESCRIPTION),
