@@ -364,7 +364,9 @@ def test_every_consumer_uses_its_system_parameter(system, one_second, name):
             start = plan.actuators[0][("swing", "boom", "arm", "tele", "bucket").index(cylinder)]
             end_of_range = start + 1e-3 if variable.endswith("Lmin") else \
                 start - 1e-3 - float(system.component("hydraulics").variables[f"{cylinder}.min_length"].start)
-            with pytest.raises(CoSimulationError, match="initial pose|do not make a working machine"):
+            # refused by the cross-parameter checks, or already by the declared range (README of the mechanics, "Ranges")
+            with pytest.raises(CoSimulationError,
+                               match="initial pose|do not make a working machine|is outside \\[|outside its allowed range"):
                 CoSimulation(system, plan, Settings(), {**NO_SOIL, name: end_of_range}).free()
         else:
             assert not np.array_equal(changed[component], baseline[component]), f"{component}.{variable}"
