@@ -21,7 +21,7 @@ MACHINE = tomllib.loads((ROOT / "scenarios" / "machine.toml").read_text(encoding
 CYLINDERS = ("boom", "arm", "tele", "bucket")
 JOINT_OF = {"boom": 1, "arm": 2, "tele": 3, "bucket": 4}
 NO_FRICTION = {"friction.coulomb_preload": 0.0, "friction.coulomb_pressure_coeff": 0.0, "friction.viscous": 0.0}
-NO_SOIL = {"soil.profile_z[0]": -50.0}
+NO_SOIL = {"soil.profile_z[0]": -10.0}  # below the deepest reach, 6.7 m
 KEEP_PAYLOAD = {"payload.dump_angle": math.pi}  # an open bucket would otherwise empty itself
 STEP = 1e-3
 
@@ -142,11 +142,13 @@ def test_swing_accelerates_with_torque_over_inertia(twins):
 
 # ---- soil ---------------------------------------------------------------------------------------
 
-def fee_force(depth: float, rake: float) -> float:
-    """McKyes' FEE for the machine file's soil and bucket, least force over the failure angle."""
+def fee_force(depth: float, rake: float, phi: float | None = None, delta: float | None = None) -> float:
+    """McKyes' FEE for the machine file's soil (or the friction angles phi, delta) and bucket, least
+    force over the failure angle."""
     soil = MACHINE["soil"]
-    phi, delta = math.radians(soil["friction_angle_deg"]), math.radians(soil["soil_metal_friction_deg"])
-    beta = np.radians(np.linspace(1.0, 89.0, 200001))
+    phi = math.radians(soil["friction_angle_deg"]) if phi is None else phi
+    delta = math.radians(soil["soil_metal_friction_deg"]) if delta is None else delta
+    beta = np.radians(np.linspace(0.01, 89.0, 200001))
     denominator = np.cos(rake + delta) + np.sin(rake + delta) / np.tan(beta + phi)
     cot_a, cot_b, cot_bp = 1 / math.tan(rake), 1 / np.tan(beta), 1 / np.tan(beta + phi)
     n_gamma = (cot_a + cot_b) / (2 * denominator)
@@ -201,6 +203,39 @@ def test_soil_force_is_the_fundamental_earthmoving_equation(depth, rake_deg, spe
     rates = derivatives(m)
     swept = MACHINE["soil"]["density"] * MACHINE["bodies"]["bucket"]["width"] * depth * speed
     assert rates[10] == pytest.approx(swept, rel=1e-9)
+    m.free()
+
+
+@pytest.mark.parametrize("rake_deg", [80.0, 90.0])
+def test_soil_force_is_the_fee_with_the_largest_friction_angles(rake_deg):
+    """At the largest declared friction angles (phi 0.8, delta 0.7 rad) and a steep blade, the wedge
+    is in equilibrium only on failure planes below pi - rake - delta - phi (4.1 deg at a vertical
+    blade): the search finds the least force there (1 % of an independent calculation), where a
+    scan of fixed planes from 12.75 deg found none and gave NaN."""
+    phi, delta, depth, speed = 0.8, 0.7, 0.3, 0.4
+    q, qd = cutting_state(depth, rake_deg, speed)
+    m = Instance("Mechanics", kind="ME")
+    m.start(**{"soil.friction_angle": phi, "soil.metal_friction_angle": delta})
+    states = np.concatenate([q, qd, [0.0, 0.0, 0.0, 0.0, 0.0]])
+    m.fmu.setContinuousStates((ctypes.c_double * len(states))(*states), len(states))
+    fx, fz = m.get("soil.force_x", "soil.force_z")
+    full = fee_force(depth, math.radians(rake_deg), phi, delta)
+    smoothing = max(MACHINE["mechanics"]["soil_smoothing_velocity"], full / MACHINE["mechanics"]["soil_max_damping"])
+    assert fx == pytest.approx(full * speed / math.hypot(speed, smoothing), rel=0.01)
+    assert abs(fz) < 1e-6 * abs(fx)
+    assert np.all(np.isfinite(derivatives(m)))
+    m.free()
+
+
+def test_a_tip_at_rest_in_the_soil_at_the_largest_friction_angles_is_finite():
+    """The initial pose has the tip 1.6 m deep, at rest (rake 90 deg): at the largest declared
+    friction angles the soil force is 0 and the accelerations finite (it was 0 times an infinite
+    force, NaN, from phi = 0.95 or delta = 0.75 rad on)."""
+    m = Instance("Mechanics")
+    m.start(**{"soil.friction_angle": 0.8, "soil.metal_friction_angle": 0.7})
+    force = m.get("soil.force_x", "soil.force_y", "soil.force_z", "soil.depth")
+    assert force[3] > 1.0 and force[:3] == [0.0, 0.0, 0.0]
+    assert np.all(np.isfinite(m.get(*(f"der(joint_rate.theta{i})" for i in (1, 2, 3, 4)), "der(joint_rate.a3)")))
     m.free()
 
 
@@ -386,13 +421,25 @@ def test_holding_forces_agree_with_cosim_dynamics_at_the_defaults(twins):
 # ---- robustness ---------------------------------------------------------------------------------
 
 def test_initial_length_outside_stroke_is_refused():
-    """An initial cylinder length outside its stroke is refused at initialization, naming it."""
+    """An initial cylinder length inside its declared range (the design stroke) but outside the
+    stroke as set is refused at initialization, naming it and the stroke."""
     m = Instance("Mechanics", logging_on=True)
     m.fmu.setupExperiment(startTime=0.0)
     m.fmu.enterInitializationMode()
-    m.set_named({"initial.arm.length": 4.0})
+    m.set_named({"geometry.cylinders.tele.stroke": 0.8, "initial.tele.length": 2.6})
     assert fails(m.fmu.exitInitializationMode) == 3
-    assert "arm cylinder length" in m.errors() and "4" in m.errors()
+    assert "initial.tele.length = 2.6 m is outside [1.7569, 2.5569] m" in m.errors()
+    m.free()
+
+
+def test_initial_payload_above_the_capacity_is_refused():
+    """initial.payload may not exceed payload.capacity (each declared alone): refused, naming both."""
+    m = Instance("Mechanics", logging_on=True)
+    m.fmu.setupExperiment(startTime=0.0)
+    m.fmu.enterInitializationMode()
+    m.set_named({"payload.capacity": 1000.0, "initial.payload": 1200.0})
+    assert fails(m.fmu.exitInitializationMode) == 3
+    assert "initial.payload = 1200 kg is outside [0, 1000] kg" in m.errors()
     m.free()
 
 
