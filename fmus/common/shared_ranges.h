@@ -1,7 +1,10 @@
 /* Declared ranges of the quantities several FMUs take: the system parameters of
  * scenarios/system.toml (one value set into every FMU that binds it), so one range for all of
  * them. What a mini to mid-size excavator (about 1.5 to 40 t; the machine file's is 21 t) can
- * have; each FMU's equations hold over all of it (tests/test_parameter_ranges.py). */
+ * have; each FMU's equations hold over all of it (tests/test_parameter_ranges.py). The Mechanics
+ * declares its cylinders' Lmin and stroke narrower (kinematics.h): they are its geometry, which
+ * stays assemblable only near the design, so for those system parameters its range is the one
+ * that binds. */
 #ifndef SHARED_RANGES_H
 #define SHARED_RANGES_H
 

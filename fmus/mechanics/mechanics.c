@@ -18,6 +18,7 @@
 #include "fmu_model.h"
 #include "machine_defaults.h"
 #include "ode_erk.h"
+#include "shared_ranges.h"
 
 #define PI 3.14159265358979323846
 #define BAR 1e5
@@ -711,7 +712,7 @@ enum {
     REAL(name, unit, FMU_CALCULATED_PARAMETER, FMU_FIXED, FMU_CALCULATED, 0.0, NULL, member, description)
 #define COUNT_PARAMETER(name, c, description)                                                                  \
     {name, description, NULL, FMU_INTEGER, FMU_PARAMETER, FMU_FIXED, FMU_EXACT, EXC_MACHINE_CYLINDERS_##c##_COUNT, \
-     FMU_BETWEEN(1.0, 3.0), 0.0, offsetof(mechanics, count[EXC_##c]), NULL, NULL, NULL}
+     COUNT_RANGE, 0.0, offsetof(mechanics, count[EXC_##c]), NULL, NULL, NULL}
 #define STOP_STIFFNESS_DESCRIPTION                                                                           \
     "end stop stiffness at both stroke ends, count * pump.relief_pressure * (pi/4) bore^2 / end_stop.penetration"
 #define HOLDING_DESCRIPTION "force of all cylinders that holds the initial pose at rest (initial payload), + pushes out"
@@ -853,7 +854,7 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_INITIAL_TELE] = PARAMETER("initial.tele.length", "m", EXC_MACHINE_CYLINDERS_TELE_LMIN, STROKE(TELE), initial[EXC_TELE], "initial telescopic cylinder length"),
     [VR_INITIAL_BUCKET] = PARAMETER("initial.bucket.length", "m", EXC_MACHINE_CYLINDERS_BUCKET_LMIN + 0.5 * EXC_MACHINE_CYLINDERS_BUCKET_STROKE, STROKE(BUCKET), initial[EXC_BUCKET], "initial bucket cylinder length"),
     [VR_INITIAL_PAYLOAD] = PARAMETER("initial.payload", "kg", 0.0, FMU_BETWEEN(0.0, 3600.0), initial_payload, "soil in the bucket at the start"),
-    [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, FMU_BETWEEN(0.5e5, 5e5), tank_pressure, "pressure at which a chamber adds no seal friction"),
+    [VR_TANK_PRESSURE] = PARAMETER("hydraulics.tank_pressure", "Pa", EXC_MACHINE_HYDRAULICS_TANK_PRESSURE_BAR * BAR, TANK_PRESSURE_RANGE, tank_pressure, "pressure at which a chamber adds no seal friction"),
     [VR_TOLERANCE] = PARAMETER("solver.relative_tolerance", "1", EXC_MACHINE_MECHANICS_SOLVER_RELATIVE_TOLERANCE, FMU_BETWEEN(1e-14, 1e-2), tolerance, "largest relative tolerance of the integrator"),
     [VR_MAX_STEP] = PARAMETER("solver.max_step", "s", EXC_MACHINE_MECHANICS_SOLVER_MAX_STEP, FMU_BETWEEN(1e-5, 1e-2), max_step, "largest integrator step"),
     [VR_METHOD] = {"solver.method", "integrator: 0 Bogacki-Shampine 3(2), 1 Dormand-Prince 5(4) (both explicit, "
@@ -867,11 +868,11 @@ static const fmu_variable variables[VR_COUNT] = {
     [VR_COUNT_ARM] = COUNT_PARAMETER("arm.count", ARM, "arm cylinders in parallel (seal friction, end stop)"),
     [VR_COUNT_TELE] = COUNT_PARAMETER("tele.count", TELE, "telescopic cylinders in parallel (seal friction, end stop)"),
     [VR_COUNT_BUCKET] = COUNT_PARAMETER("bucket.count", BUCKET, "bucket cylinders in parallel (seal friction, end stop)"),
-    [VR_BORE_BOOM] = PARAMETER("boom.bore", "m", EXC_MACHINE_CYLINDERS_BOOM_BORE, FMU_BETWEEN(0.05, 0.25), bore[EXC_BOOM], "boom piston diameter (end stop)"),
-    [VR_BORE_ARM] = PARAMETER("arm.bore", "m", EXC_MACHINE_CYLINDERS_ARM_BORE, FMU_BETWEEN(0.05, 0.25), bore[EXC_ARM], "arm piston diameter (end stop)"),
-    [VR_BORE_TELE] = PARAMETER("tele.bore", "m", EXC_MACHINE_CYLINDERS_TELE_BORE, FMU_BETWEEN(0.04, 0.2), bore[EXC_TELE], "telescopic piston diameter (end stop)"),
-    [VR_BORE_BUCKET] = PARAMETER("bucket.bore", "m", EXC_MACHINE_CYLINDERS_BUCKET_BORE, FMU_BETWEEN(0.04, 0.2), bore[EXC_BUCKET], "bucket piston diameter (end stop)"),
-    [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure", "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, FMU_BETWEEN(1e7, 4.5e7), relief_pressure, "main relief setting, absolute: on all cap sides the largest cylinder force (end stop)"),
+    [VR_BORE_BOOM] = PARAMETER("boom.bore", "m", EXC_MACHINE_CYLINDERS_BOOM_BORE, BORE_RANGE, bore[EXC_BOOM], "boom piston diameter (end stop)"),
+    [VR_BORE_ARM] = PARAMETER("arm.bore", "m", EXC_MACHINE_CYLINDERS_ARM_BORE, BORE_RANGE, bore[EXC_ARM], "arm piston diameter (end stop)"),
+    [VR_BORE_TELE] = PARAMETER("tele.bore", "m", EXC_MACHINE_CYLINDERS_TELE_BORE, BORE_RANGE, bore[EXC_TELE], "telescopic piston diameter (end stop)"),
+    [VR_BORE_BUCKET] = PARAMETER("bucket.bore", "m", EXC_MACHINE_CYLINDERS_BUCKET_BORE, BORE_RANGE, bore[EXC_BUCKET], "bucket piston diameter (end stop)"),
+    [VR_RELIEF_PRESSURE] = PARAMETER("pump.relief_pressure", "Pa", EXC_MACHINE_HYDRAULICS_RELIEF_PRESSURE_BAR * BAR, RELIEF_PRESSURE_RANGE, relief_pressure, "main relief setting, absolute: on all cap sides the largest cylinder force (end stop)"),
     [VR_STOP_PENETRATION] = PARAMETER("end_stop.penetration", "m", EXC_MACHINE_MECHANICS_END_STOP_PENETRATION, FMU_BETWEEN(1e-3, 5e-3), end_stop_penetration, "how far an end stop yields to the largest cylinder force"),
     [VR_HOLDING_BOOM] = CALCULATED("boom.holding_force", "N", holding[EXC_BOOM], HOLDING_DESCRIPTION),
     [VR_HOLDING_ARM] = CALCULATED("arm.holding_force", "N", holding[EXC_ARM], HOLDING_DESCRIPTION),
