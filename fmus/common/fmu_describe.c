@@ -373,6 +373,9 @@ static void check_table(void)
         if (v->unit != NULL && find_unit(v->unit) == NULL) {
             die_at(i, "unknown unit (add it to the unit table of fmu_describe.c)");
         }
+        if (!(v->nominal >= 0.0 && isfinite(v->nominal))) {
+            die_at(i, "its nominal is not finite and >= 0 (0: none)");
+        }
         if (v->offset % storage_size(v) != 0 || v->offset + storage_size(v) > m->data_size) {
             die_at(i, "its offset does not point at a member of its type inside the model struct");
         }

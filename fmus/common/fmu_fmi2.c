@@ -16,8 +16,12 @@
  * up whenever the calculated values are brought up to date; the others read no file.
  *
  * Time: the importer's time points may drift from the FMU's by floating round-off (a master that
- * accumulates t += h); within TIME_TOLERANCE they are taken as equal, and the FMU adopts the
- * importer's value, so fmi2DoStep always ends exactly on currentCommunicationPoint + h.
+ * accumulates t += h); within time_tolerance(t) (a few ulps of t, at least 1e-9 s) they are taken
+ * as equal, and the FMU adopts the importer's value, so fmi2DoStep always ends exactly on
+ * currentCommunicationPoint + h.
+ *
+ * Robustness (fmu_model.h lists the guarantees): no Real that is not finite leaves a call with
+ * fmi2OK, non-finite arguments are refused where they are set, and fmi2DoStep's work is bounded.
  *
  * Time events in Co-Simulation: fmi2DoStep(t, h) takes the events with t <= t_e < t + h (each
  * comparison within TIME_TOLERANCE). An event due at the step's start is taken first, from the
@@ -28,6 +32,7 @@
  * after the step are those just before any event at t + h (its left limit).
  */
 #include <errno.h>
+#include <float.h>
 #include <math.h>
 #include <stdarg.h>
 #include <stdint.h>
@@ -48,12 +53,24 @@
 
 #define MESSAGE_SIZE 512
 
-/* Relative drift between the importer's and the FMU's time points accepted as round-off, with an
- * absolute floor of the same size in seconds near t = 0. */
+/* Two time points within this of each other are the same instant: a few units in the last place of
+ * t (8 DBL_EPSILON |t| is 8 to 16 of them), so that a sample instant t_0 + k Ts and a communication
+ * point t_0 + n h that mean the same instant compare equal at any start time (each is one product
+ * and one sum away from the exact value: at most about 1 ulp apart), while instants one sample
+ * apart never do as long as Ts spans more than 16 ulps of t (the controller's smallest sample
+ * time, 1e-4 s, does up to |t| = 5e10 s). Floor: 1e-9 s, for importers that accumulate t += h
+ * near t = 0 (10^6 steps up to 10 s drift by at most 10^6 ulp(10 s)/2 = 9e-10 s). */
+#define TIME_TOLERANCE_FLOOR 1e-9
 static double time_tolerance(double t)
 {
-    return 1e-9 * fmax(1.0, fabs(t));
+    return fmax(TIME_TOLERANCE_FLOOR, 8.0 * DBL_EPSILON * fabs(t));
 }
+
+/* Work bound of one fmi2DoStep: it refuses (fmi2Discard) a step with more time events than this
+ * instead of running for minutes (the Controller's 1e6 s step at Ts = 5 ms has 2e8 samples). At
+ * up to 1.2 us per Controller sample this is at most 0.12 s of work (bench/bounded_calls.py), and
+ * it is 10 s of simulated time at the Controller's smallest sample time. */
+#define MAX_TIME_EVENTS_PER_STEP 100000L
 
 /* Phases of the FMI 2.0 state machine, as bits so that a function's allowed phases are a mask. */
 enum {
@@ -106,6 +123,8 @@ typedef struct {
     unsigned *derivative_vr; /* state_count entries */
     double *states_before;   /* state_count: to tell whether an event changed the states */
     unsigned char *trial;    /* data_size: a copy to try changes on, or to restore after a failure */
+    unsigned char *step_start; /* data_size: the struct at the start of the fmi2DoStep in progress */
+    fmu_frame frame_at_step_start;
     unsigned char *data;     /* data_size: the model's struct */
     /* The model's table (fmu_model.table_file), constant after fmi2Instantiate: table_rows rows of
      * table_columns values, time first, then the Real outputs in value-reference order. */
@@ -398,6 +417,33 @@ static fmi2Status update_calculated(fmu_instance *fi, const char *function)
     return fmi2OK;
 }
 
+/* Never a non-finite Real with fmi2OK: a getter that would hand one out logs the variable, its
+ * value and the time, and returns fmi2Discard (the values are written all the same, for
+ * inspection; the instance's state is untouched). */
+static fmi2Status refuse_non_finite(const fmu_instance *fi, const char *function, const char *name, double value)
+{
+    say(fi, fmi2Discard, "%s: %s = %g at t = %.17g s is not finite: the model's equations fail at these values",
+        function, name, value, fi->frame.time);
+    return fmi2Discard;
+}
+
+/* The first Real variable but the parameters that is not finite, or NULL: what
+ * fmi2ExitInitializationMode and fmi2DoStep check before they return fmi2OK. The calculated ones
+ * (outputs, locals, states, derivatives) come from the model; an input can only become infinite on
+ * its line u + du (t - t_c) (fmi2SetRealInputDerivatives) over a long enough time. */
+static const fmu_variable *non_finite_variable(const fmu_instance *fi)
+{
+    const fmu_model *m = fi->model;
+    size_t i;
+    for (i = 0; i < m->variable_count; ++i) {
+        const fmu_variable *v = &m->variables[i];
+        if (v->type == FMU_REAL && v->causality != FMU_PARAMETER && !isfinite(*real_in(fi->data, v))) {
+            return v;
+        }
+    }
+    return NULL;
+}
+
 /* Shared by the typed getters: values as double (reals) or int (ints). */
 static fmi2Status get_values(fmi2Component c, const char *function, fmu_type type, const fmi2ValueReference vr[],
                              size_t nvr, fmi2Real reals[], fmi2Integer ints[])
@@ -428,6 +474,11 @@ static fmi2Status get_values(fmi2Component c, const char *function, fmu_type typ
             reals[i] = *real_in(fi->data, v);
         } else {
             ints[i] = *int_in(fi->data, v);
+        }
+    }
+    for (i = 0; type == FMU_REAL && i < nvr; ++i) {
+        if (!isfinite(reals[i])) {
+            return refuse_non_finite(fi, function, variable(fi, vr[i])->name, reals[i]);
         }
     }
     return fmi2OK;
@@ -529,7 +580,7 @@ static void reset_to_start(fmu_instance *fi)
 static void release(fmu_instance *fi)
 {
     fmi2CallbackFreeMemory free_memory = fi->callbacks.freeMemory;
-    void *parts[12];
+    void *parts[13];
     size_t i;
     parts[0] = fi->name;
     parts[1] = fi->state_vr;
@@ -543,6 +594,7 @@ static void release(fmu_instance *fi)
     parts[9] = fi->column_of_vr;
     parts[10] = fi->row_at;
     parts[11] = fi->column_at;
+    parts[12] = fi->step_start;
     for (i = 0; i < sizeof parts / sizeof parts[0]; ++i) {
         if (parts[i] != NULL) {
             free_memory(parts[i]);
@@ -928,11 +980,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fi->name = (char *)functions->allocateMemory(strlen(instanceName) + 1, 1);
     fi->data = (unsigned char *)functions->allocateMemory(1, m->data_size);
     fi->trial = (unsigned char *)functions->allocateMemory(1, m->data_size);
+    fi->step_start = (unsigned char *)functions->allocateMemory(1, m->data_size);
     /* At least one element each, so that a stateless model needs no special case. */
     fi->state_vr = (unsigned *)functions->allocateMemory(states + 1, sizeof(unsigned));
     fi->derivative_vr = (unsigned *)functions->allocateMemory(states + 1, sizeof(unsigned));
     fi->states_before = (double *)functions->allocateMemory(states + 1, sizeof(double));
-    if (fi->name == NULL || fi->data == NULL || fi->trial == NULL || fi->state_vr == NULL ||
+    if (fi->name == NULL || fi->data == NULL || fi->trial == NULL || fi->step_start == NULL || fi->state_vr == NULL ||
         fi->derivative_vr == NULL || fi->states_before == NULL) {
         log_text(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         release(fi);
@@ -1050,6 +1103,7 @@ fmi2Status fmi2EnterInitializationMode(fmi2Component c)
 fmi2Status fmi2ExitInitializationMode(fmi2Component c)
 {
     fmu_instance *fi = enter(c, "fmi2ExitInitializationMode", PHASE_INITIALIZATION);
+    const fmu_variable *invalid;
     double start;
     if (fi == NULL) {
         return fmi2Error;
@@ -1059,6 +1113,12 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c)
     fi->frame.values_stale = 1;
     if (update_calculated(fi, "fmi2ExitInitializationMode") != fmi2OK) {
         return fmi2Error;
+    }
+    invalid = non_finite_variable(fi);
+    if (invalid != NULL) {
+        return fail(fi, "fmi2ExitInitializationMode: %s = %g at the start time %.17g s is not finite: the model's "
+                        "equations fail at these parameters and inputs",
+                    invalid->name, *real_in(fi->data, invalid), start);
     }
     if (fi->frame.next_time_event < start - time_tolerance(start)) {
         return fail(fi, "fmi2ExitInitializationMode: the model's first time event %.17g s lies before the start "
@@ -1506,15 +1566,21 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                 continue; /* whatever the partial, it adds nothing */
             }
             entry = partial(fi, vUnknown_ref[i], vKnown_ref[k]);
-            if (!isfinite(entry)) {
-                return fail(fi, "%s: %s provides no partial derivative of %s with respect to %s at t = %.17g s%s",
+            if (isnan(entry)) {
+                return fail(fi, "%s: %s provides no partial derivative of %s with respect to %s at t = %.17g s",
                             function, fi->model->identifier, variable(fi, vUnknown_ref[i])->name,
-                            variable(fi, vKnown_ref[k])->name, fi->frame.time,
-                            isnan(entry) ? "" : " (not finite there)");
+                            variable(fi, vKnown_ref[k])->name, fi->frame.time);
             }
             sum += entry * dvKnown[k];
         }
         dvUnknown[i] = sum;
+    }
+    for (i = 0; i < nUnknown; ++i) {
+        if (!isfinite(dvUnknown[i])) {
+            char name[MESSAGE_SIZE];
+            snprintf(name, sizeof name, "the directional derivative of %s", variable(fi, vUnknown_ref[i])->name);
+            return refuse_non_finite(fi, function, name, dvUnknown[i]);
+        }
     }
     return fmi2OK;
 }
@@ -1546,10 +1612,10 @@ static fmi2Status update_discrete(fmu_instance *fi, const char *function)
     if (fi->model->event_update != NULL) {
         next = fi->model->event_update(fi->data, now, due);
     }
-    if (due && !(next > now)) {
+    if (due && !(next > now + time_tolerance(now))) {
         return fail(fi, "%s: the model scheduled its next time event at %.17g s, not after the current one at "
-                        "%.17g s",
-                    function, next, now);
+                        "%.17g s by more than the time resolution %g s there",
+                    function, next, now, time_tolerance(now));
     }
     if (due) {
         say(fi, fmi2OK, "%s: time event at %.17g s, the next at %.17g s", function, now, next);
@@ -1588,12 +1654,33 @@ static fmi2Status advance_to(fmu_instance *fi, double t)
     return fmi2OK;
 }
 
+/* Back to the step's start (the FMU stands there: fmi2LastSuccessfulTime), in the step-failed
+ * state, with the reason logged: fmi2Discard. */
+static fmi2Status discard_step(fmu_instance *fi, double t, double end, const char *format, ...) FMU_PRINTF(4, 5);
+static fmi2Status discard_step(fmu_instance *fi, double t, double end, const char *format, ...)
+{
+    char why[MESSAGE_SIZE];
+    va_list args;
+    va_start(args, format);
+    vsnprintf(why, sizeof why, format, args);
+    va_end(args);
+    memcpy(fi->data, fi->step_start, fi->model->data_size);
+    fi->frame = fi->frame_at_step_start;
+    fi->frame.phase = PHASE_STEP_FAILED;
+    fi->jacobian_current = 0;
+    say(fi, fmi2Discard, "fmi2DoStep: step from %.17g s to %.17g s discarded: %s; the FMU stands at %.17g s", t, end,
+        why, t);
+    return fmi2Discard;
+}
+
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
                       fmi2Boolean noSetFMUStatePriorToCurrentPoint)
 {
     fmu_instance *fi = enter_as(c, fmi2CoSimulation, "fmi2DoStep", PHASE_STEP_COMPLETE);
     const double t = currentCommunicationPoint, h = communicationStepSize;
+    const fmu_variable *invalid;
     double end;
+    long events = 0;
     fmi2Status status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (fi == NULL) {
@@ -1609,16 +1696,26 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                     t, fi->frame.time, time_tolerance(fi->frame.time));
     }
     end = t + h;
+    if (!isfinite(end)) {
+        return fail(fi, "fmi2DoStep: the step of %g s from t = %g s ends at %g s: not a finite time", h, t, end);
+    }
     if (fi->frame.stop_time_defined && end > fi->frame.stop_time + time_tolerance(fi->frame.stop_time)) {
         return fail(fi, "fmi2DoStep: the step ends at %.17g s, after the stop time %.17g s", end,
                     fi->frame.stop_time);
     }
     fi->frame.time = t;
+    memcpy(fi->step_start, fi->data, fi->model->data_size);
+    fi->frame_at_step_start = fi->frame;
     /* Events with t <= t_e < t + h: one due at the start is taken there, before anything advances,
      * from the inputs the importer has just set; one at t + h is left for the next step, which
      * takes it at its start (see the header). */
     while (time_event_due(fi) || fi->frame.next_time_event < end - time_tolerance(end)) {
         const double event = time_event_due(fi) ? fi->frame.time : fi->frame.next_time_event;
+        if (++events > MAX_TIME_EVENTS_PER_STEP) {
+            return discard_step(fi, t, end, "it holds more than %ld time events (the next at %.17g s): take shorter "
+                                            "steps",
+                                MAX_TIME_EVENTS_PER_STEP, event);
+        }
         status = advance_to(fi, event);
         if (status != fmi2OK) {
             return status;
@@ -1634,6 +1731,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     }
     fi->frame.time = end;
     fi->frame.values_stale = 1;
+    if (update_calculated(fi, "fmi2DoStep") != fmi2OK) {
+        return fmi2Error;
+    }
+    invalid = non_finite_variable(fi);
+    if (invalid != NULL) {
+        return discard_step(fi, t, end, "%s = %g at its end is not finite", invalid->name,
+                            *real_in(fi->data, invalid));
+    }
     return fmi2OK;
 }
 
@@ -1773,10 +1878,12 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     }
     for (i = 0; i < nvr; ++i) {
         value[i] = *derivative_in(fi->data, time_derivative(m->output_derivatives, m->output_derivative_count, vr[i]));
+    }
+    for (i = 0; i < nvr; ++i) {
         if (!isfinite(value[i])) {
-            return fail(fi, "fmi2GetRealOutputDerivatives: der(%s) is not finite at t = %.17g s (the model's "
-                            "equations failed there)",
-                        variable(fi, vr[i])->name, fi->frame.time);
+            char name[MESSAGE_SIZE];
+            snprintf(name, sizeof name, "der(%s)", variable(fi, vr[i])->name);
+            return refuse_non_finite(fi, "fmi2GetRealOutputDerivatives", name, value[i]);
         }
     }
     return fmi2OK;
@@ -1976,9 +2083,7 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
         const fmu_variable *v = &fi->model->variables[fi->derivative_vr[i]];
         derivatives[i] = *real_in(fi->data, v);
         if (!isfinite(derivatives[i])) {
-            say(fi, fmi2Discard, "fmi2GetDerivatives: %s = %g at t = %.17g s: try a smaller step", v->name,
-                derivatives[i], fi->frame.time);
-            return fmi2Discard;
+            return refuse_non_finite(fi, "fmi2GetDerivatives", v->name, derivatives[i]);
         }
     }
     return fmi2OK;
@@ -2001,6 +2106,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
 {
     fmu_instance *fi = enter_as(c, fmi2ModelExchange, "fmi2GetContinuousStates", PHASES_ME_GET);
+    size_t i;
     if (fi == NULL || wrong_state_count(fi, "fmi2GetContinuousStates", nx)) {
         return fmi2Error;
     }
@@ -2011,6 +2117,11 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)
         return fmi2Error;
     }
     copy_states(fi, x);
+    for (i = 0; i < nx; ++i) {
+        if (!isfinite(x[i])) {
+            return refuse_non_finite(fi, "fmi2GetContinuousStates", fi->model->variables[fi->state_vr[i]].name, x[i]);
+        }
+    }
     return fmi2OK;
 }
 
@@ -2027,7 +2138,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
     }
     for (i = 0; i < nx; ++i) {
         const double nominal = fi->model->variables[fi->state_vr[i]].nominal;
-        x_nominal[i] = nominal > 0.0 ? nominal : 1.0;
+        x_nominal[i] = nominal > 0.0 ? nominal : 1.0; /* finite: fmu_describe refuses others */
     }
     return fmi2OK;
 }

@@ -23,6 +23,25 @@
  * evaluate() or advance() run; the callbacks never run inside an FMI call the state machine refuses.
  * Callbacks must not allocate memory, use global mutable state or touch files; they report a
  * failure by returning nonzero with a message in why[] (logged by the framework).
+ *
+ * What the framework guarantees to the importer, whatever the callbacks compute:
+ *   - never a non-finite Real with fmi2OK: a getter (fmi2GetReal, fmi2GetDerivatives,
+ *     fmi2GetContinuousStates, fmi2GetRealOutputDerivatives, fmi2GetDirectionalDerivative) that
+ *     would hand one out returns fmi2Discard, logging the variable, its value and the time;
+ *     fmi2ExitInitializationMode refuses (fmi2Error) when a Real other than a parameter is not
+ *     finite at the start; fmi2DoStep checks every such Real at the step's end (evaluate() runs
+ *     there) and otherwise restores the step's start and returns fmi2Discard naming the variable;
+ *   - non-finite arguments are refused where they are set (fmi2SetReal, fmi2SetRealInputDerivatives,
+ *     fmi2SetContinuousStates, fmi2SetTime, fmi2SetupExperiment, fmi2DoStep, the seeds of
+ *     fmi2GetDirectionalDerivative);
+ *   - bounded work: fmi2DoStep refuses (fmi2Discard, back at the step's start) a step holding more
+ *     than 100000 time events; advance() must bound its own work (an integrator's step budget, so
+ *     that one call ends well within 1 s) and fail with why[] when the budget is spent;
+ *   - time: two instants within max(1e-9 s, 8 DBL_EPSILON |t|) are one (a few ulps at large t),
+ *     so a time event t_0 + k*period computed from an integer count and a communication point
+ *     t_0 + n*h meaning the same instant meet at any start time. A model's next time event must lie
+ *     more than that after the current one (else fmi2Error): the period must span more than 16 ulps
+ *     of the times it runs at.
  */
 #ifndef FMU_MODEL_H
 #define FMU_MODEL_H
