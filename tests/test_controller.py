@@ -577,7 +577,7 @@ def test_closed_loop_step_response_with_an_ideal_valve():
 
 @pytest.mark.parametrize("sample_time", [0.0, -0.005])
 def test_invalid_parameters_are_refused_at_initialization_with_the_name_and_range(sample_time):
-    cases = {"boom.ap": (-1.0, "[0, inf]"), "spool_overlap": (1.0, "[0, 1)"), "sample_time": (sample_time, "(0, inf]"),
+    cases = {"boom.ap": (-1.0, "[0, inf]"), "spool_overlap": (1.0, "[0, 1)"), "sample_time": (sample_time, "[0.0001, 0.1"),
              "swing.tf": (-0.01, "[0, inf]"), "spool_overlap_ramp": (-1e-3, "[0, 1)")}
     for name, (value, allowed) in cases.items():
         inst = Instance()

@@ -53,6 +53,11 @@ int erk_integrate(erk_rhs rhs, void *context, size_t n, double *x, double t0, do
         snprintf(why, why_size, "integrator called with %zu states from t = %.17g to %.17g", n, t0, t1);
         return 1;
     }
+    if ((t1 - t0) / settings->max_step > (double)settings->max_steps) { /* refused before any work */
+        snprintf(why, why_size, "%.9g s from t = %.9g s need more than %ld integrator steps of at most %g s",
+                 t1 - t0, t0, settings->max_steps, settings->max_step);
+        return 1;
+    }
     if (rhs(context, t, x, work->stage[0])) {
         snprintf(why, why_size, "the model refused its state at t = %.9g s", t);
         return 1;

@@ -430,7 +430,10 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
                         .variability = FMU_FIXED,
                         .initial = FMU_EXACT,
                         .start = EXC_MACHINE_CONTROLLER_SAMPLE_TIME,
-                        .range = FMU_ABOVE(0.0),
+                        /* a lower computer of a hydraulic machine samples at 10 Hz to 10 kHz; the
+                         * lower bound also keeps a step's samples countable (fmu_fmi2.c refuses a
+                         * step of more than 1e5 time events: 10 s at 1e-4 s) */
+                        .range = FMU_BETWEEN(1e-4, 0.1),
                         .offset = offsetof(controller, sample_time)},
     [VR_SPOOL_OVERLAP] = TUNABLE("spool_overlap",
                                  "valve dead band compensated: the command fraction that opens no spool "

@@ -581,7 +581,11 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     settings.relative_tolerance = relative;
     settings.absolute_tolerance = absolute;
     settings.max_step = m->max_step;
-    settings.max_steps = 200000;
+    /* Work bound of one call: up to 60 us per attempted step where the step control crawls
+     * (bench/bounded_calls.py: tolerance 1e-12, absurd masses), so a refusal comes within 0.2 s;
+     * the profiles take 1.01-1.06 steps per ms (README), so communication steps up to about 3 s
+     * at the default solver.max_step pass. */
+    settings.max_steps = 3000;
     in.model = m;
     in.t_from = t_from;
     if (erk_integrate(rates, &in, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
