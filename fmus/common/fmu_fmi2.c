@@ -125,6 +125,8 @@ typedef struct {
     unsigned char *trial;    /* data_size: a copy to try changes on, or to restore after a failure */
     unsigned char *step_start; /* data_size: the struct at the start of the fmi2DoStep in progress */
     fmu_frame frame_at_step_start;
+    unsigned *checked_vr;    /* checked_count: the Real variables but the parameters (non_finite_variable) */
+    size_t checked_count;
     unsigned char *data;     /* data_size: the model's struct */
     /* The model's table (fmu_model.table_file), constant after fmi2Instantiate: table_rows rows of
      * table_columns values, time first, then the Real outputs in value-reference order. */
@@ -431,13 +433,17 @@ static fmi2Status refuse_non_finite(const fmu_instance *fi, const char *function
  * fmi2ExitInitializationMode and fmi2DoStep check before they return fmi2OK. The calculated ones
  * (outputs, locals, states, derivatives) come from the model; an input can only become infinite on
  * its line u + du (t - t_c) (fmi2SetRealInputDerivatives) over a long enough time. */
+static int is_checked(const fmu_variable *v)
+{
+    return v->type == FMU_REAL && v->causality != FMU_PARAMETER;
+}
+
 static const fmu_variable *non_finite_variable(const fmu_instance *fi)
 {
-    const fmu_model *m = fi->model;
     size_t i;
-    for (i = 0; i < m->variable_count; ++i) {
-        const fmu_variable *v = &m->variables[i];
-        if (v->type == FMU_REAL && v->causality != FMU_PARAMETER && !isfinite(*real_in(fi->data, v))) {
+    for (i = 0; i < fi->checked_count; ++i) {
+        const fmu_variable *v = &fi->model->variables[fi->checked_vr[i]];
+        if (!isfinite(*real_in(fi->data, v))) {
             return v;
         }
     }
@@ -580,7 +586,7 @@ static void reset_to_start(fmu_instance *fi)
 static void release(fmu_instance *fi)
 {
     fmi2CallbackFreeMemory free_memory = fi->callbacks.freeMemory;
-    void *parts[13];
+    void *parts[14];
     size_t i;
     parts[0] = fi->name;
     parts[1] = fi->state_vr;
@@ -595,6 +601,7 @@ static void release(fmu_instance *fi)
     parts[10] = fi->row_at;
     parts[11] = fi->column_at;
     parts[12] = fi->step_start;
+    parts[13] = fi->checked_vr;
     for (i = 0; i < sizeof parts / sizeof parts[0]; ++i) {
         if (parts[i] != NULL) {
             free_memory(parts[i]);
@@ -985,14 +992,18 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fi->state_vr = (unsigned *)functions->allocateMemory(states + 1, sizeof(unsigned));
     fi->derivative_vr = (unsigned *)functions->allocateMemory(states + 1, sizeof(unsigned));
     fi->states_before = (double *)functions->allocateMemory(states + 1, sizeof(double));
+    fi->checked_vr = (unsigned *)functions->allocateMemory(m->variable_count + 1, sizeof(unsigned));
     if (fi->name == NULL || fi->data == NULL || fi->trial == NULL || fi->step_start == NULL || fi->state_vr == NULL ||
-        fi->derivative_vr == NULL || fi->states_before == NULL) {
+        fi->derivative_vr == NULL || fi->states_before == NULL || fi->checked_vr == NULL) {
         log_text(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         release(fi);
         return NULL;
     }
     strcpy(fi->name, instanceName);
     for (i = 0; i < m->variable_count; ++i) {
+        if (is_checked(&m->variables[i])) {
+            fi->checked_vr[fi->checked_count++] = (unsigned)i;
+        }
         if (m->variables[i].derivative_of != NULL) {
             fi->derivative_vr[n] = (unsigned)i;
             fi->state_vr[n] = *m->variables[i].derivative_of;
