@@ -68,8 +68,9 @@ static double time_tolerance(double t)
 
 /* Work bound of one fmi2DoStep: it refuses (fmi2Discard) a step with more time events than this
  * instead of running for minutes (the Controller's 1e6 s step at Ts = 5 ms has 2e8 samples). At
- * up to 1.2 us per Controller sample this is at most 0.12 s of work (bench/bounded_calls.py), and
- * it is 10 s of simulated time at the Controller's smallest sample time. */
+ * 0.34 us per Controller sample (up to 1.2 us under load) this is 34 ms of work, at most 0.12 s
+ * (bench/bounded_calls.py), and it is 10 s of simulated time at the Controller's smallest sample
+ * time. */
 #define MAX_TIME_EVENTS_PER_STEP 100000L
 
 /* Phases of the FMI 2.0 state machine, as bits so that a function's allowed phases are a mask. */

@@ -290,8 +290,9 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     settings.relative_tolerance = tolerance;
     settings.absolute_tolerance = absolute;
     settings.max_step = INFINITY;
-    /* Work bound of one call: up to 40 us per attempted step where the step control crawls
-     * (bench/bounded_calls.py: tolerance 1e-15, valves open), so a refusal comes within 0.2 s;
+    /* Work bound of one call: 4-10 us per attempted step where the step control crawls
+     * (bench/bounded_calls.py: tolerance 1e-15, valves open; up to 40 us on this machine under
+     * the load of parallel jobs), so a refusal comes within 0.05-0.2 s;
      * the dig cycle takes 1.01 steps per 1 ms macro step (README), and at rest the steps grow
      * without bound (max_step is infinite): a 1e6 s step with the valves open takes 14 ms. */
     settings.max_steps = 5000;

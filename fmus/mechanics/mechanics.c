@@ -581,8 +581,9 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     settings.relative_tolerance = relative;
     settings.absolute_tolerance = absolute;
     settings.max_step = m->max_step;
-    /* Work bound of one call: up to 60 us per attempted step where the step control crawls
-     * (bench/bounded_calls.py: tolerance 1e-12, absurd masses), so a refusal comes within 0.2 s;
+    /* Work bound of one call: 12-16 us per attempted step where the step control crawls
+     * (bench/bounded_calls.py: tolerance 1e-12, absurd masses; up to 60 us on this machine under
+     * the load of parallel jobs), so a refusal comes within 0.05-0.2 s;
      * the profiles take 1.01-1.06 steps per ms (README), so communication steps up to about 3 s
      * at the default solver.max_step pass. */
     settings.max_steps = 3000;
