@@ -1,0 +1,261 @@
+"""The project's own FMI 2.0 fuzzer: seeded random and directed call sequences on an FMU (both
+interfaces, cosim/fuzz_sequences.py), run in child processes so that a crash or a hang is caught,
+with invariants checked on every call (cosim/fuzz_calls.py); a failing sequence is shrunk by delta
+debugging over its recorded operations, each candidate replayed in a fresh child, and reported as
+JSON that `replay` (or `studies/fuzz_fmus.py --replay`) runs again.
+
+    fmus = unpack(["Controller", "Mechanics"], Path("build"), Path(tmp))
+    report = campaign(fmus, "Controller", seed=1, calls=10_000)
+    print(counts_table([report])); [print(f.describe()) for f in report.failures]
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import tempfile
+import traceback
+import zipfile
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, Violation, read_fmu
+from cosim.fuzz_sequences import Generator
+
+CHUNK_CALLS = 2500  # calls per child: short enough to shrink fast, long enough to get deep
+SHRINK_REPLAYS = 150
+EXIT_VIOLATION, EXIT_BUG = 3, 4
+READING = {"fingerprint", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString",
+           "fmi2GetDirectionalDerivative", "fmi2GetRealOutputDerivatives", "fmi2GetNominalsOfContinuousStates",
+           "fmi2GetEventIndicators", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+           "fmi2GetBooleanStatus", "fmi2GetStringStatus", "fmi2GetTypesPlatform", "fmi2GetVersion"}
+
+Op = dict[str, Any]
+LibraryFactory = Callable[[FmuInfo], Library]
+
+
+def unpack(names: list[str], build: Path, into: Path) -> dict[str, FmuInfo]:
+    """The FMUs of build/fmus (and build/test_fmus) unzipped into `into`."""
+    fmus = {}
+    for name in names:
+        archive = next(p for p in (build / "fmus" / f"{name}.fmu", build / "test_fmus" / f"{name}.fmu") if p.is_file())
+        directory = into / name
+        with zipfile.ZipFile(archive) as z:
+            z.extractall(directory)
+        fmus[name] = read_fmu(name, directory)
+    return fmus
+
+
+@dataclass
+class Failure:
+    kind: str      # "crash", "hang", or a Violation's kind
+    function: str  # the FMI function (or operation) it happened in
+    message: str
+    ops: list[Op]  # the sequence up to and with the failing operation
+    fmu: str = ""
+    seed: str = ""
+
+    @property
+    def signature(self) -> tuple[str, str]:
+        return self.kind, self.function
+
+    def describe(self) -> str:
+        lines = [f"{self.fmu}: {self.kind} in {self.function}: {self.message}",
+                 f"  seed {self.seed}; {len(self.ops)} operations (replay: studies/fuzz_fmus.py --replay FILE):"]
+        return "\n".join(lines + ["    " + json.dumps(op) for op in self.ops])
+
+    def to_json(self) -> str:
+        return json.dumps({"fmu": self.fmu, "kind": self.kind, "function": self.function, "message": self.message,
+                           "seed": self.seed, "ops": self.ops}, indent=1)
+
+
+@dataclass
+class Outcome:
+    ops: list[Op]
+    failure: Failure | None
+    counts: Counter[str] = field(default_factory=Counter)
+    refusals: Counter[tuple[str, str]] = field(default_factory=Counter)
+
+
+def run_in_child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None],
+                 library: LibraryFactory = Library) -> Outcome:
+    """Run body(executor) in a forked child; its recorded operations and what became of it."""
+    with tempfile.NamedTemporaryFile(prefix="fmi_fuzz_", suffix=".jsonl", delete=False) as handle:
+        path = Path(handle.name)
+    try:
+        pid = os.fork()
+        if pid == 0:
+            _child(fmus, body, library, path)
+        _, status = os.waitpid(pid, 0)
+        return _outcome(path.read_text().splitlines(), status)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: LibraryFactory,
+           path: Path) -> None:
+    code = 0
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        executor = Executor(fmus, fd, library)
+        end: dict[str, Any] = {}
+        try:
+            body(executor)
+        except Violation as v:
+            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message}
+            code = EXIT_VIOLATION
+        end.update(executor.tally())
+        os.write(fd, (json.dumps({"end": end}) + "\n").encode())
+    except BaseException:
+        os.write(fd, (json.dumps({"bug": traceback.format_exc()}) + "\n").encode())
+        code = EXIT_BUG
+    os._exit(code)
+
+
+def _outcome(lines: list[str], status: int) -> Outcome:
+    records = [json.loads(line) for line in lines]
+    ops = [r["op"] for r in records if "op" in r]
+    end = next((r["end"] for r in records if "end" in r), None)
+    bug = next((r["bug"] for r in records if "bug" in r), None)
+    if bug is not None:
+        raise RuntimeError(f"the fuzzer itself failed in its child:\n{bug}")
+    last = ops[-1]["f"] if ops else "(none)"
+    failure = None
+    if os.WIFSIGNALED(status):
+        number = os.WTERMSIG(status)
+        if number == signal.SIGPROF:
+            failure = Failure("hang", last, "the call used more than 1 s of CPU", ops)
+        elif number == signal.SIGALRM:
+            failure = Failure("hang", last, "the call took more than 10 s of wall-clock time", ops)
+        else:
+            failure = Failure("crash", last, f"the process died of {signal.Signals(number).name}", ops)
+    elif end is None or os.WEXITSTATUS(status) not in (0, EXIT_VIOLATION):
+        failure = Failure("crash", last, f"the process exited with status {os.WEXITSTATUS(status)}", ops)
+    elif "failure" in end:
+        failure = Failure(end["failure"]["kind"], end["failure"]["function"], end["failure"]["message"], ops)
+    outcome = Outcome(ops, failure)
+    tally = end if end is not None else next((r["tally"] for r in reversed(records) if "tally" in r), None)
+    if tally is not None:
+        outcome.counts.update(tally["counts"])
+        outcome.refusals.update({(f, s): n for f, s, n in tally["refusals"]})
+    return outcome
+
+
+def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: str,
+         library: LibraryFactory = Library) -> Outcome:
+    """One generated sequence of about `calls` FMI calls on target, from seed."""
+    def body(executor: Executor) -> None:
+        Generator(random.Random(seed), executor, target, other).generate(calls)
+    outcome = run_in_child(fmus, body, library)
+    if outcome.failure is not None:
+        outcome.failure.fmu, outcome.failure.seed = target, seed
+    return outcome
+
+
+def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library) -> Outcome:
+    """The operations again, in a fresh child, every instance freed at the end."""
+    def body(executor: Executor) -> None:
+        executor.replay(ops)
+        executor.free_all()
+    return run_in_child(fmus, body, library)
+
+
+def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
+           library: LibraryFactory = Library) -> Failure:
+    """The failure with as few operations as delta debugging (ddmin, complements only) finds
+    within `replays` replays: the last operation (the failing one) is kept, every candidate is
+    replayed in a fresh child and kept if it fails the same way (kind and function)."""
+    prefix, last = failure.ops[:-1], failure.ops[-1]
+    best = failure
+    budget = [replays]
+
+    def fails(candidate: list[Op]) -> Failure | None:
+        if budget[0] <= 0:
+            return None
+        budget[0] -= 1
+        result = replay(fmus, candidate + [last], library).failure
+        return result if result is not None and result.signature == failure.signature else None
+
+    # Two cheap guesses first (each success saves many replays, and a hang's replay costs 1 s):
+    # only the failing instance's operations, then without the reading ones.
+    for keep in (lambda op: op.get("i") == last.get("i"), lambda op: op["f"] not in READING):
+        candidate = [op for op in prefix if keep(op)]
+        if len(candidate) < len(prefix):
+            found = fails(candidate)
+            if found is not None:
+                prefix, best = candidate, found
+    n = 2
+    while len(prefix) >= 1 and budget[0] > 0:
+        size = math.ceil(len(prefix) / n)
+        chunks = [prefix[k:k + size] for k in range(0, len(prefix), size)]
+        for k in range(len(chunks)):
+            candidate = [op for j, chunk in enumerate(chunks) if j != k for op in chunk]
+            found = fails(candidate)
+            if found is not None:
+                prefix, best = candidate, found
+                n = max(n - 1, 2)
+                break
+        else:
+            if size == 1:
+                break
+            n = min(2 * n, len(prefix))
+    best.ops = best.ops[:len(prefix) + 1] if best is not failure else failure.ops
+    best.fmu, best.seed = failure.fmu, failure.seed
+    return best
+
+
+@dataclass
+class Report:
+    fmu: str
+    seed: str
+    counts: Counter[str] = field(default_factory=Counter)
+    refusals: Counter[tuple[str, str]] = field(default_factory=Counter)
+    failures: list[Failure] = field(default_factory=list)
+    occurrences: Counter[tuple[str, str]] = field(default_factory=Counter)
+    chunks: int = 0
+
+
+def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
+             chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library) -> Report:
+    """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
+    seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence)."""
+    other = other or next(n for n in fmus if n != target)
+    report = Report(target, str(seed))
+    done = 0
+    while done < calls:
+        chunk_seed = f"{seed}:{target}:{report.chunks}"
+        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library)
+        report.chunks += 1
+        report.counts.update(outcome.counts)
+        report.refusals.update(outcome.refusals)
+        done += max(sum(outcome.counts.values()), 1)
+        if outcome.failure is not None:
+            report.occurrences[outcome.failure.signature] += 1
+            if report.occurrences[outcome.failure.signature] == 1:
+                report.failures.append(shrink(fmus, outcome.failure, replays, library))
+    return report
+
+
+def counts_table(reports: list[Report]) -> str:
+    """Calls and refusals per FMI function, one column per FMU."""
+    names = [r.fmu for r in reports]
+    functions = sorted({f for r in reports for f in r.counts} | {f for r in reports for f, _ in r.refusals})
+    width = max([len(f) for f in functions] + [8]) + 12
+    header = f"{'function':<{width}}" + "".join(f"{n:>14}" for n in names)
+    lines = [header, "-" * len(header)]
+    for function in functions:
+        lines.append(f"{function:<{width}}" + "".join(f"{r.counts.get(function, 0):>14}" for r in reports))
+        for status in STATUS[1:] + ("NULL",):
+            if any(r.refusals.get((function, status)) for r in reports):
+                lines.append(f"{'  ' + status:<{width}}" + "".join(f"{r.refusals.get((function, status), 0):>14}"
+                                                                   for r in reports))
+    lines.append("-" * len(header))
+    lines.append(f"{'calls':<{width}}" + "".join(f"{sum(r.counts.values()):>14}" for r in reports))
+    lines.append(f"{'refusals':<{width}}" + "".join(f"{sum(r.refusals.values()):>14}" for r in reports))
+    lines.append(f"{'failures (kinds)':<{width}}" + "".join(f"{sum(r.occurrences.values()):>10} ({len(r.failures)})"
+                                                           for r in reports))
+    return "\n".join(lines)
