@@ -58,6 +58,8 @@ class Failure:
     ops: list[Op]  # the sequence up to and with the failing operation
     fmu: str = ""
     seed: str = ""
+    blocks: list[int] = field(default_factory=list)  # the generator's block of each operation
+    replays: int = 0  # how many replays shrinking it took
 
     @property
     def signature(self) -> tuple[str, str]:
@@ -65,7 +67,8 @@ class Failure:
 
     def describe(self) -> str:
         lines = [f"{self.fmu}: {self.kind} in {self.function}: {self.message}",
-                 f"  seed {self.seed}; {len(self.ops)} operations (replay: studies/fuzz_fmus.py --replay FILE):"]
+                 f"  seed {self.seed}; {len(self.ops)} operations, shrunk in {self.replays} replays "
+                 "(studies/fuzz_fmus.py --replay FILE runs them again):"]
         return "\n".join(lines + ["    " + json.dumps(op) for op in self.ops])
 
     def to_json(self) -> str:
@@ -119,6 +122,7 @@ def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: 
 def _outcome(lines: list[str], status: int) -> Outcome:
     records = [json.loads(line) for line in lines]
     ops = [r["op"] for r in records if "op" in r]
+    blocks = [r.get("block", 0) for r in records if "op" in r]
     end = next((r["end"] for r in records if "end" in r), None)
     bug = next((r["bug"] for r in records if "bug" in r), None)
     if bug is not None:
@@ -137,6 +141,8 @@ def _outcome(lines: list[str], status: int) -> Outcome:
         failure = Failure("crash", last, f"the process exited with status {os.WEXITSTATUS(status)}", ops)
     elif "failure" in end:
         failure = Failure(end["failure"]["kind"], end["failure"]["function"], end["failure"]["message"], ops)
+    if failure is not None:
+        failure.blocks = blocks
     outcome = Outcome(ops, failure)
     tally = end if end is not None else next((r["tally"] for r in reversed(records) if "tally" in r), None)
     if tally is not None:
@@ -166,46 +172,53 @@ def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Li
 
 def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
            library: LibraryFactory = Library) -> Failure:
-    """The failure with as few operations as delta debugging (ddmin, complements only) finds
-    within `replays` replays: the last operation (the failing one) is kept, every candidate is
-    replayed in a fresh child and kept if it fails the same way (kind and function)."""
-    prefix, last = failure.ops[:-1], failure.ops[-1]
+    """The failure with as few operations as delta debugging finds within `replays` replays, each
+    candidate replayed in a fresh child and kept if it fails the same way (kind and function):
+    ddmin (complements only) over the generator's blocks of calls, two guesses (only the failing
+    instance's operations; no reading ones), then ddmin over single operations. A
+    replay records only the operations it ran up to its failure, and that record is kept."""
     best = failure
     budget = [replays]
 
-    def fails(candidate: list[Op]) -> Failure | None:
+    def fails(candidate: list[Op]) -> bool:
+        nonlocal best
         if budget[0] <= 0:
-            return None
+            return False
         budget[0] -= 1
-        result = replay(fmus, candidate + [last], library).failure
-        return result if result is not None and result.signature == failure.signature else None
+        found = replay(fmus, candidate + [best.ops[-1]], library).failure
+        if found is None or found.signature != failure.signature or len(found.ops) >= len(best.ops):
+            return False
+        best = found
+        return True
 
-    # Two cheap guesses first (each success saves many replays, and a hang's replay costs 1 s):
-    # only the failing instance's operations, then without the reading ones.
+    blocks: dict[int, list[Op]] = {}
+    for op, block in zip(failure.ops[:-1], failure.blocks):
+        blocks.setdefault(block, []).append(op)
+    _ddmin(list(blocks.values()), fails)
+    last = failure.ops[-1]
     for keep in (lambda op: op.get("i") == last.get("i"), lambda op: op["f"] not in READING):
-        candidate = [op for op in prefix if keep(op)]
-        if len(candidate) < len(prefix):
-            found = fails(candidate)
-            if found is not None:
-                prefix, best = candidate, found
+        fails([op for op in best.ops[:-1] if keep(op)])
+    _ddmin([[op] for op in best.ops[:-1]], fails)
+    best.fmu, best.seed, best.replays = failure.fmu, failure.seed, replays - budget[0]
+    return best
+
+
+def _ddmin(units: list[list[Op]], fails: Callable[[list[Op]], bool]) -> list[list[Op]]:
+    """Zeller's ddmin with complements only: remove one of n chunks of units while the rest still
+    fails, n doubling when none can go, down to single units."""
     n = 2
-    while len(prefix) >= 1 and budget[0] > 0:
-        size = math.ceil(len(prefix) / n)
-        chunks = [prefix[k:k + size] for k in range(0, len(prefix), size)]
-        for k in range(len(chunks)):
-            candidate = [op for j, chunk in enumerate(chunks) if j != k for op in chunk]
-            found = fails(candidate)
-            if found is not None:
-                prefix, best = candidate, found
-                n = max(n - 1, 2)
+    while units:
+        size = math.ceil(len(units) / n)
+        for k in range(0, len(units), size):
+            candidate = units[:k] + units[k + size:]
+            if fails([op for unit in candidate for op in unit]):
+                units, n = candidate, max(n - 1, 2)
                 break
         else:
             if size == 1:
-                break
-            n = min(2 * n, len(prefix))
-    best.ops = best.ops[:len(prefix) + 1] if best is not failure else failure.ops
-    best.fmu, best.seed = failure.fmu, failure.seed
-    return best
+                return units
+            n = min(2 * n, len(units))
+    return units
 
 
 @dataclass
@@ -220,9 +233,11 @@ class Report:
 
 
 def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
-             chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library) -> Report:
+             chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library,
+             stop_after: int | None = None, progress: Callable[[Report], None] | None = None) -> Report:
     """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
-    seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence)."""
+    seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence); with
+    stop_after, done once that many kinds are found."""
     other = other or next(n for n in fmus if n != target)
     report = Report(target, str(seed))
     done = 0
@@ -233,10 +248,14 @@ def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int,
         report.counts.update(outcome.counts)
         report.refusals.update(outcome.refusals)
         done += max(sum(outcome.counts.values()), 1)
+        if progress is not None:
+            progress(report)
         if outcome.failure is not None:
             report.occurrences[outcome.failure.signature] += 1
             if report.occurrences[outcome.failure.signature] == 1:
                 report.failures.append(shrink(fmus, outcome.failure, replays, library))
+                if stop_after is not None and len(report.failures) >= stop_after:
+                    break
     return report
 
 

@@ -230,6 +230,7 @@ class Executor:
         self.counts: Counter[str] = Counter()
         self.refusals: Counter[tuple[str, str]] = Counter()
         self.skipped = 0
+        self.block = 0  # which block of the generator's the operations belong to (for shrinking)
         self.operations = 0
         self.last_status = 0
         self.messages: list[tuple[int, str]] = []
@@ -309,7 +310,8 @@ class Executor:
         if self.record_fd is not None:
             if self.operations % TALLY_EVERY == 0:
                 os.write(self.record_fd, (json.dumps({"tally": self.tally()}) + "\n").encode())
-            os.write(self.record_fd, (json.dumps({"op": op, "at": instance.time if instance else None}) + "\n").encode())
+            record = {"op": op, "at": instance.time if instance else None, "block": self.block}
+            os.write(self.record_fd, (json.dumps(record) + "\n").encode())
         self.operations += 1
         if instance is not None and op["f"] not in ("fingerprint", "fmi2GetFMUstate", "fmi2SetFMUstate"):
             instance.origin = None

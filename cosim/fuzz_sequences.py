@@ -83,9 +83,13 @@ class Generator:
     # ---- the sequence -----------------------------------------------------------------------------
 
     def generate(self, calls: int) -> None:
+        """Every FMI function once on a fresh instance (in whatever order it comes), then blocks."""
+        for name in self.rng.sample(FMI2_FUNCTIONS, len(FMI2_FUNCTIONS)):
+            self.random_call(self.rng.choice((0, 1)), name)
         blocks, weights = zip(*self.blocks)
         while self.ex.calls < calls:
             slot = self.rng.choice((0, 0, 0, 1, 1, 2))
+            self.ex.block += 1
             self.rng.choices(blocks, weights)[0](slot)
         self.ex.free_all()
 
@@ -116,9 +120,9 @@ class Generator:
         stop = None if self.chance(0.7) else rng.choice((start + 10.0, start + 1e-3, start - 1.0, math.inf))
         self.do({"f": "fmi2SetupExperiment", "i": slot, "start": start, "tolerance": tolerance, "stop": stop})
         self.do({"f": "fmi2EnterInitializationMode", "i": slot})
-        sane = self.chance(0.8)
-        for _ in range(rng.randint(0, 3)):
-            self.set_one(slot, rng.choice(self.variables("parameter", "input") or self.fmu.variables), sane)
+        sane, settable = self.chance(0.8), self.variables("parameter", "input")
+        for _ in range(rng.randint(0, 3) if settable else 0):
+            self.set_one(slot, rng.choice(settable), sane)
         if self.chance(0.3):
             self.do({"f": "fingerprint", "i": slot, "key": None})
         self.do({"f": "fmi2ExitInitializationMode", "i": slot})
@@ -317,10 +321,10 @@ class Generator:
         chosen = self.rng.sample(CATEGORIES, self.rng.randint(0, 3))
         self.do({"f": "fmi2SetDebugLogging", "i": slot, "on": int(self.chance(0.5)), "categories": chosen})
 
-    def random_call(self, slot: int) -> None:
-        """Any FMI function with random arguments, whatever the instance's phase."""
+    def random_call(self, slot: int, name: str | None = None) -> None:
+        """Any FMI function (or the one named) with random arguments, whatever the instance's phase."""
         rng = self.rng
-        name = rng.choice(FMI2_FUNCTIONS + ("fingerprint",))
+        name = name or rng.choice(FMI2_FUNCTIONS + ("fingerprint",))
         if name == "fmi2Instantiate":
             if slot in self.ex.instances:
                 self.do({"f": "fmi2FreeInstance", "i": slot})

@@ -16,10 +16,16 @@ import tempfile
 import time
 from pathlib import Path
 
-from cosim.fmi_fuzz import CHUNK_CALLS, SHRINK_REPLAYS, campaign, counts_table, replay, unpack
+from cosim.fmi_fuzz import CHUNK_CALLS, SHRINK_REPLAYS, Report, campaign, counts_table, replay, unpack
 from cosim.project import build_dir
 
 FMUS = ["Controller", "Hydraulics", "Mechanics", "Trajectory"]
+
+
+def progress(report: Report) -> None:
+    if report.chunks % 20 == 0:
+        print(f"  {report.fmu}: {sum(report.counts.values())} calls, {report.chunks} sequences, "
+              f"{sum(report.occurrences.values())} failed", file=sys.stderr, flush=True)
 
 
 def main() -> int:
@@ -47,7 +53,7 @@ def main() -> int:
             began = time.perf_counter()
             other = FMUS[(FMUS.index(name) + 1) % len(FMUS)] if name in FMUS else "Controller"
             reports.append(campaign(fmus, name, arguments.seed, arguments.calls, other, arguments.chunk,
-                                    arguments.replays))
+                                    arguments.replays, progress=progress))
             print(f"{name}: {sum(reports[-1].counts.values())} calls in {reports[-1].chunks} child processes, "
                   f"{time.perf_counter() - began:.1f} s", file=sys.stderr)
         print(f"seed {arguments.seed}, {arguments.calls} calls per FMU requested\n")

@@ -1,0 +1,135 @@
+"""The project's own FMI fuzz test (issue 16): seeded random and directed FMI 2.0 call sequences on
+every FMU (cosim/fmi_fuzz.py), at least 10^4 calls each, in child processes; a failure is reported
+shrunk, as the operations that replay it. And the fuzzer itself: a seed gives the same sequence,
+and faults planted in a ctypes-level fake of an FMU (a hang, a crash, a NaN with OK, a refusal
+without a message, instances sharing a value, a state that does not restore) are each caught and
+shrunk to the few calls that cause them.
+
+Longer runs: studies/fuzz_fmus.py --seed S --calls N [--fmu NAME].
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import tempfile
+from pathlib import Path
+from typing import Any, Callable
+
+import pytest
+
+import cosim.fuzz_calls
+from cosim.fmi_fuzz import campaign, fuzz, replay, unpack
+from cosim.fuzz_calls import FmuInfo, Library
+
+from fmu_helpers import ROOT
+
+FMUS = ["Controller", "Hydraulics", "Mechanics", "Trajectory"]
+CALLS = 10_000
+SEED = "make-test"
+
+
+@pytest.fixture(scope="module")
+def fmus():
+    with tempfile.TemporaryDirectory(prefix="test_fmi_fuzz_") as directory:
+        yield unpack(FMUS, ROOT / "build", Path(directory))
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_fuzzed_fmu_neither_crashes_hangs_nor_hands_out_non_finite_values(fmus, name):
+    other = FMUS[(FMUS.index(name) + 1) % len(FMUS)]
+    report = campaign(fmus, name, SEED, CALLS, other, stop_after=1)
+    assert not report.failures, "\n".join(f.describe() for f in report.failures)
+    assert sum(report.counts.values()) >= CALLS
+    assert len(report.counts) >= 40  # (almost) every FMI 2.0 function was called
+    assert report.refusals  # and out-of-order calls were refused, each with its message
+
+
+def test_a_seed_gives_the_same_sequence_and_another_seed_another(fmus):
+    first, again = (fuzz(fmus, "Trajectory", "same", 1500, "Controller") for _ in range(2))
+    other = fuzz(fmus, "Trajectory", "different", 1500, "Controller")
+    assert len(first.ops) > 1000
+    assert first.ops == again.ops and first.counts == again.counts and first.refusals == again.refusals
+    assert other.ops != first.ops
+
+
+class FaultyLibrary(Library):
+    """The Trajectory's binary behind a Python stand-in for its dll that plants one fault."""
+
+    def __init__(self, fmu: FmuInfo, fault: Callable[["FaultyLibrary", str, Callable, tuple], Any]):
+        super().__init__(fmu)
+        real, self.fault, self.log = self.dll, fault, []
+        library = self
+
+        class Dll:
+            def __getattr__(self, name: str) -> Callable:
+                function = getattr(real, name)
+                return lambda *arguments: library.fault(library, name, function, arguments)
+
+        self.dll = Dll()
+
+
+def hang(library, name, function, arguments):
+    if name == "fmi2DoStep" and arguments[2] == 0.1:
+        while True:
+            pass
+    return function(*arguments)
+
+
+def crash(library, name, function, arguments):
+    if name == "fmi2SetupExperiment" and arguments[3] == 1e9:
+        os.kill(os.getpid(), signal.SIGSEGV)
+    return function(*arguments)
+
+
+def nan_with_ok(library, name, function, arguments):
+    status = function(*arguments)
+    if name == "fmi2DoStep" and arguments[2] == 10.0 and status == 0:
+        library.log.append("stepped")
+    if name == "fmi2GetReal" and library.log and status == 0 and arguments[2] > 0:
+        arguments[3][0] = math.nan
+    return status
+
+
+def silent_refusal(library, name, function, arguments):
+    return 2 if name == "fmi2Terminate" else function(*arguments)
+
+
+def shared_value(library, name, function, arguments):
+    """A global counter of steps leaks into every instance's first output."""
+    status = function(*arguments)
+    if name == "fmi2DoStep" and status == 0:
+        library.log.append(arguments[0])
+    if name == "fmi2GetReal" and status == 0 and arguments[2] > 0:
+        arguments[3][0] += sum(1 for c in library.log if c != arguments[0])
+    return status
+
+
+def unrestored_state(library, name, function, arguments):
+    """fmi2SetFMUstate leaves the first output one ulp off."""
+    status = function(*arguments)
+    if name == "fmi2SetFMUstate" and status == 0:
+        library.log.append(arguments[0])
+    if name == "fmi2GetReal" and status == 0 and arguments[2] > 0 and arguments[0] in library.log:
+        arguments[3][0] = math.nextafter(arguments[3][0], math.inf)
+    return status
+
+
+@pytest.mark.parametrize("fault, kind, function, most", [
+    (hang, "hang", "fmi2DoStep", 5),
+    (crash, "crash", "fmi2SetupExperiment", 2),
+    (nan_with_ok, "non-finite with OK", "fmi2GetReal", 12),
+    (silent_refusal, "unlogged refusal", "fmi2Terminate", 4),
+    (shared_value, "values changed", "fingerprint", 12),
+    (unrestored_state, "values changed", "fingerprint", 8),
+])
+def test_the_fuzzer_catches_a_planted_fault_and_shrinks_it(fmus, monkeypatch, fault, kind, function, most):
+    monkeypatch.setattr(cosim.fuzz_calls, "CPU_LIMIT", 0.05)  # the planted hang never ends: a short wait will do
+    faulty = lambda fmu: FaultyLibrary(fmu, fault) if fmu.name == "Trajectory" else Library(fmu)
+    report = campaign(fmus, "Trajectory", "planted", 20_000, "Controller", chunk=500, library=faulty, stop_after=1)
+    assert [f.signature for f in report.failures] == [(kind, function)]
+    shrunk = report.failures[0]
+    assert len(shrunk.ops) <= most, shrunk.describe()  # from hundreds (the bounds: as measured, the fault's own path)
+    again = replay(fmus, shrunk.ops, faulty).failure
+    assert again is not None and again.signature == (kind, function)
+    assert replay(fmus, shrunk.ops).failure is None  # without the fault the same calls pass
