@@ -61,9 +61,14 @@ class Failure:
     blocks: list[int] = field(default_factory=list)  # the generator's block of each operation
     replays: int = 0  # how many replays shrinking it took
 
+    detail: str = ""  # what tells failures of one kind and function apart (see signature)
+
     @property
-    def signature(self) -> tuple[str, str]:
-        return self.kind, self.function
+    def signature(self) -> tuple[str, str, str]:
+        """What a shrunk sequence must still fail with, and what counts as another kind of failure:
+        kind, function, and the variable that was not finite or, for a hang in fmi2DoStep,
+        whether the step was long (>= 1 s) or short (a hang in a short step has another cause)."""
+        return self.kind, self.function, self.detail
 
     def describe(self) -> str:
         lines = [f"{self.fmu}: {self.kind} in {self.function}: {self.message}",
@@ -72,8 +77,8 @@ class Failure:
         return "\n".join(lines + ["    " + json.dumps(op) for op in self.ops])
 
     def to_json(self) -> str:
-        return json.dumps({"fmu": self.fmu, "kind": self.kind, "function": self.function, "message": self.message,
-                           "seed": self.seed, "ops": self.ops}, indent=1)
+        return json.dumps({"fmu": self.fmu, "kind": self.kind, "function": self.function, "detail": self.detail,
+                           "message": self.message, "seed": self.seed, "ops": self.ops}, indent=1)
 
 
 @dataclass
@@ -109,7 +114,7 @@ def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: 
         try:
             body(executor)
         except Violation as v:
-            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message}
+            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message, "detail": v.detail}
             code = EXIT_VIOLATION
         end.update(executor.tally())
         os.write(fd, (json.dumps({"end": end}) + "\n").encode())
@@ -140,9 +145,12 @@ def _outcome(lines: list[str], status: int) -> Outcome:
     elif end is None or os.WEXITSTATUS(status) not in (0, EXIT_VIOLATION):
         failure = Failure("crash", last, f"the process exited with status {os.WEXITSTATUS(status)}", ops)
     elif "failure" in end:
-        failure = Failure(end["failure"]["kind"], end["failure"]["function"], end["failure"]["message"], ops)
+        failure = Failure(end["failure"]["kind"], end["failure"]["function"], end["failure"]["message"], ops,
+                          detail=end["failure"]["detail"])
     if failure is not None:
         failure.blocks = blocks
+        if failure.kind == "hang" and last == "fmi2DoStep":
+            failure.detail = "step >= 1 s" if ops[-1]["h"] >= 1.0 else "step < 1 s"
     outcome = Outcome(ops, failure)
     tally = end if end is not None else next((r["tally"] for r in reversed(records) if "tally" in r), None)
     if tally is not None:
@@ -228,7 +236,7 @@ class Report:
     counts: Counter[str] = field(default_factory=Counter)
     refusals: Counter[tuple[str, str]] = field(default_factory=Counter)
     failures: list[Failure] = field(default_factory=list)
-    occurrences: Counter[tuple[str, str]] = field(default_factory=Counter)
+    occurrences: Counter[tuple[str, str, str]] = field(default_factory=Counter)
     chunks: int = 0
 
 

@@ -155,9 +155,9 @@ def read_fmu(name: str, unpacked: Path) -> FmuInfo:
 class Violation(Exception):
     """An invariant failed: kind and function name it for shrinking, message says what."""
 
-    def __init__(self, kind: str, function: str, message: str):
+    def __init__(self, kind: str, function: str, message: str, detail: str = ""):
         super().__init__(f"{kind} in {function}: {message}")
-        self.kind, self.function, self.message = kind, function, message
+        self.kind, self.function, self.message, self.detail = kind, function, message, detail
 
 
 class Library:
@@ -295,7 +295,8 @@ class Executor:
                 fmu = instance.library.fmu
                 label = what or (next(v.name for v in fmu.variables if v.vr == vrs[k]) if vrs else f"[{k}]")
                 raise Violation("non-finite with OK", name,
-                                f"{fmu.name}: {label} = {value} at t = {instance.time!r} with fmi2{STATUS[status]}")
+                                f"{fmu.name}: {label} = {value} at t = {instance.time!r} with fmi2{STATUS[status]}",
+                                label)
 
     # ---- operations --------------------------------------------------------------------------------
 

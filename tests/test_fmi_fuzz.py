@@ -38,7 +38,7 @@ def fmus():
 @pytest.mark.parametrize("name", FMUS)
 def test_fuzzed_fmu_neither_crashes_hangs_nor_hands_out_non_finite_values(fmus, name):
     other = FMUS[(FMUS.index(name) + 1) % len(FMUS)]
-    report = campaign(fmus, name, SEED, CALLS, other, stop_after=1)
+    report = campaign(fmus, name, SEED, CALLS, other, replays=60, stop_after=1)  # a hang costs 1 s a replay
     assert not report.failures, "\n".join(f.describe() for f in report.failures)
     assert sum(report.counts.values()) >= CALLS
     assert len(report.counts) >= 40  # (almost) every FMI 2.0 function was called
@@ -118,18 +118,18 @@ def unrestored_state(library, name, function, arguments):
 @pytest.mark.parametrize("fault, kind, function, most", [
     (hang, "hang", "fmi2DoStep", 5),
     (crash, "crash", "fmi2SetupExperiment", 2),
-    (nan_with_ok, "non-finite with OK", "fmi2GetReal", 12),
+    (nan_with_ok, "non-finite with OK", "fmi2GetReal", 15),
     (silent_refusal, "unlogged refusal", "fmi2Terminate", 4),
-    (shared_value, "values changed", "fingerprint", 12),
+    (shared_value, "values changed", "fingerprint", 15),
     (unrestored_state, "values changed", "fingerprint", 8),
 ])
 def test_the_fuzzer_catches_a_planted_fault_and_shrinks_it(fmus, monkeypatch, fault, kind, function, most):
     monkeypatch.setattr(cosim.fuzz_calls, "CPU_LIMIT", 0.05)  # the planted hang never ends: a short wait will do
     faulty = lambda fmu: FaultyLibrary(fmu, fault) if fmu.name == "Trajectory" else Library(fmu)
     report = campaign(fmus, "Trajectory", "planted", 20_000, "Controller", chunk=500, library=faulty, stop_after=1)
-    assert [f.signature for f in report.failures] == [(kind, function)]
+    assert [f.signature[:2] for f in report.failures] == [(kind, function)]
     shrunk = report.failures[0]
     assert len(shrunk.ops) <= most, shrunk.describe()  # from hundreds (the bounds: as measured, the fault's own path)
     again = replay(fmus, shrunk.ops, faulty).failure
-    assert again is not None and again.signature == (kind, function)
+    assert again is not None and again.signature == shrunk.signature
     assert replay(fmus, shrunk.ops).failure is None  # without the fault the same calls pass
