@@ -160,10 +160,10 @@ def _outcome(lines: list[str], status: int) -> Outcome:
 
 
 def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: str,
-         library: LibraryFactory = Library) -> Outcome:
+         library: LibraryFactory = Library, longest_step: float = math.inf) -> Outcome:
     """One generated sequence of about `calls` FMI calls on target, from seed."""
     def body(executor: Executor) -> None:
-        Generator(random.Random(seed), executor, target, other).generate(calls)
+        Generator(random.Random(seed), executor, target, other, longest_step).generate(calls)
     outcome = run_in_child(fmus, body, library)
     if outcome.failure is not None:
         outcome.failure.fmu, outcome.failure.seed = target, seed
@@ -242,7 +242,8 @@ class Report:
 
 def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
              chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library,
-             stop_after: int | None = None, progress: Callable[[Report], None] | None = None) -> Report:
+             stop_after: int | None = None, progress: Callable[[Report], None] | None = None,
+             longest_step: float = math.inf) -> Report:
     """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
     seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence); with
     stop_after, done once that many kinds are found."""
@@ -251,7 +252,7 @@ def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int,
     done = 0
     while done < calls:
         chunk_seed = f"{seed}:{target}:{report.chunks}"
-        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library)
+        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step)
         report.chunks += 1
         report.counts.update(outcome.counts)
         report.refusals.update(outcome.refusals)

@@ -28,12 +28,16 @@ SLOT_KINDS = {0: CO_SIMULATION, 1: MODEL_EXCHANGE, 2: CO_SIMULATION}
 class Generator:
     """Blocks of calls on `target` (with `other` another FMU), until `calls` FMI calls are made."""
 
-    def __init__(self, rng: random.Random, executor: Executor, target: str, other: str):
+    def __init__(self, rng: random.Random, executor: Executor, target: str, other: str,
+                 longest_step: float = math.inf):
+        """longest_step: leave out finite steps longer than this (to look past a known hang)."""
         self.rng, self.ex, self.other = rng, executor, other
+        self.steps = tuple(h for h in STEPS if not abs(h) > longest_step or not math.isfinite(h))
         self.fmu: FmuInfo = executor.fmus[target]
         self.keys = 0
         self.blocks: list[tuple[Callable[[int], None], float]] = [
-            (self.start, 3.0), (self.run, 6.0), (self.extreme, 2.0), (self.round_trip, 1.5),
+            (self.start, 3.0), (self.run, 6.0), (self.extreme, 2.0), (self.parameter_extreme, 2.0),
+            (self.round_trip, 1.5),
             (self.foreign_state, 1.0), (self.corrupted_state, 1.0), (self.isolation, 1.0), (self.getters, 1.5),
             (self.random_call, 3.0), (self.recover, 1.0), (self.logging, 0.3),
         ]
@@ -64,7 +68,7 @@ class Generator:
         return rng.choice(SPECIAL_REALS + edges + (magnitude, start))
 
     def step(self) -> float:
-        return 1e-3 if self.chance(0.75) else self.rng.choice(STEPS)
+        return 1e-3 if self.chance(0.75) else self.rng.choice(self.steps)
 
     def variables(self, *causalities: str, kind: str | None = None) -> tuple[Variable, ...]:
         return tuple(v for v in self.fmu.of(*causalities) if kind is None or v.type == kind)
@@ -188,6 +192,24 @@ class Generator:
         else:
             self.set_one(slot, self.rng.choice(self.fmu.variables), False)
         self.do({"f": "fmi2GetReal", "i": slot, "vrs": "all"})
+        self.run(slot)
+
+    def parameter_extreme(self, slot: int) -> None:
+        """One parameter (fixed ones too) set to a value an importer should not pass, in
+        Initialization Mode, then steps: accepted values must give finite outputs in bounded time."""
+        parameters = self.variables("parameter")
+        instance = self.ensure(slot)
+        if instance is None or not parameters:
+            return
+        self.do({"f": "fmi2Reset", "i": slot})
+        self.do({"f": "fmi2SetupExperiment", "i": slot, "start": self.rng.choice(START_TIMES), "tolerance": None,
+                 "stop": None})
+        self.do({"f": "fmi2EnterInitializationMode", "i": slot})
+        self.set_one(slot, self.rng.choice(parameters), False)
+        self.do({"f": "fmi2ExitInitializationMode", "i": slot})
+        if instance.kind == MODEL_EXCHANGE:
+            self.do({"f": "fmi2NewDiscreteStates", "i": slot})
+            self.do({"f": "fmi2EnterContinuousTimeMode", "i": slot})
         self.run(slot)
 
     def round_trip(self, slot: int) -> None:
@@ -359,7 +381,7 @@ class Generator:
                                             "values": [rng.choice(SPECIAL_REALS + (1.0,))]},
             "fmi2GetRealOutputDerivatives": {"vrs": [variable.vr], "orders": [rng.choice((1, 1, 2, 0))]},
             "fmi2CompletedIntegratorStep": {"no_prior": rng.choice((0, 1))},
-            "fmi2SetTime": {"dt": rng.choice(STEPS)},
+            "fmi2SetTime": {"dt": rng.choice(self.steps)},
             "fmi2SetContinuousStates": {"x": "replace", "k": rng.randrange(64), "v": rng.choice(SPECIAL_REALS),
                                         "n": rng.choice((0, 0, 1, -1))},
             "fmi2GetContinuousStates": {"n": rng.choice((0, 0, 1, -1))},

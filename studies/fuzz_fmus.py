@@ -5,12 +5,14 @@ refusals per function, and every kind of failure once, shrunk to a replayable se
 
     .venv/bin/python studies/fuzz_fmus.py [--seed 1] [--calls 100000] [--fmu Controller ...]
         [--out results/fuzz]                 # writes each shrunk failure as <fmu>_<n>.json
+        [--longest-step 1]                   # no longer steps: what a known hang in them hides
     .venv/bin/python studies/fuzz_fmus.py --replay results/fuzz/Controller_1.json
 """
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import tempfile
 import time
@@ -36,6 +38,8 @@ def main() -> int:
                         help="an FMU to fuzz (repeatable; default: the four of the machine)")
     parser.add_argument("--chunk", type=int, default=CHUNK_CALLS, help="calls per child process")
     parser.add_argument("--replays", type=int, default=SHRINK_REPLAYS, help="replays to shrink one failure")
+    parser.add_argument("--longest-step", type=float, default=math.inf,
+                        help="leave out finite steps longer than this (s), to look past a known hang")
     parser.add_argument("--out", type=Path, help="directory for the shrunk failures as JSON")
     parser.add_argument("--replay", type=Path, help="replay one failure file and say how it ends")
     arguments = parser.parse_args()
@@ -53,7 +57,7 @@ def main() -> int:
             began = time.perf_counter()
             other = FMUS[(FMUS.index(name) + 1) % len(FMUS)] if name in FMUS else "Controller"
             reports.append(campaign(fmus, name, arguments.seed, arguments.calls, other, arguments.chunk,
-                                    arguments.replays, progress=progress))
+                                    arguments.replays, progress=progress, longest_step=arguments.longest_step))
             print(f"{name}: {sum(reports[-1].counts.values())} calls in {reports[-1].chunks} child processes, "
                   f"{time.perf_counter() - began:.1f} s", file=sys.stderr)
         print(f"seed {arguments.seed}, {arguments.calls} calls per FMU requested\n")
