@@ -1,0 +1,289 @@
+"""The project's own FMI 2.0 fuzzer: seeded random and directed call sequences on an FMU (both
+interfaces, cosim/fuzz_sequences.py), run in child processes so that a crash or a hang is caught,
+with invariants checked on every call (cosim/fuzz_calls.py); a failing sequence is shrunk by delta
+debugging over its recorded operations, each candidate replayed in a fresh child, and reported as
+JSON that `replay` (or `studies/fuzz_fmus.py --replay`) runs again.
+
+    fmus = unpack(["Controller", "Mechanics"], Path("build"), Path(tmp))
+    report = campaign(fmus, "Controller", seed=1, calls=10_000)
+    print(counts_table([report])); [print(f.describe()) for f in report.failures]
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import random
+import signal
+import tempfile
+import traceback
+import zipfile
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, Violation, read_fmu
+from cosim.fuzz_sequences import Generator
+
+CHUNK_CALLS = 2500  # calls per child: short enough to shrink fast, long enough to get deep
+SHRINK_REPLAYS = 150
+EXIT_VIOLATION, EXIT_BUG = 3, 4
+READING = {"fingerprint", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString",
+           "fmi2GetDirectionalDerivative", "fmi2GetRealOutputDerivatives", "fmi2GetNominalsOfContinuousStates",
+           "fmi2GetEventIndicators", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
+           "fmi2GetBooleanStatus", "fmi2GetStringStatus", "fmi2GetTypesPlatform", "fmi2GetVersion"}
+
+Op = dict[str, Any]
+LibraryFactory = Callable[[FmuInfo], Library]
+
+
+def unpack(names: list[str], build: Path, into: Path) -> dict[str, FmuInfo]:
+    """The FMUs of build/fmus (and build/test_fmus) unzipped into `into`."""
+    fmus = {}
+    for name in names:
+        archive = next(p for p in (build / "fmus" / f"{name}.fmu", build / "test_fmus" / f"{name}.fmu") if p.is_file())
+        directory = into / name
+        with zipfile.ZipFile(archive) as z:
+            z.extractall(directory)
+        fmus[name] = read_fmu(name, directory)
+    return fmus
+
+
+@dataclass
+class Failure:
+    kind: str      # "crash", "hang", or a Violation's kind
+    function: str  # the FMI function (or operation) it happened in
+    message: str
+    ops: list[Op]  # the sequence up to and with the failing operation
+    fmu: str = ""
+    seed: str = ""
+    blocks: list[int] = field(default_factory=list)  # the generator's block of each operation
+    replays: int = 0  # how many replays shrinking it took
+
+    detail: str = ""  # what tells failures of one kind and function apart (see signature)
+
+    @property
+    def signature(self) -> tuple[str, str, str]:
+        """What a shrunk sequence must still fail with, and what counts as another kind of failure:
+        kind, function, and the variable that was not finite or, for a hang in fmi2DoStep,
+        whether the step was long (>= 1 s) or short (a hang in a short step has another cause)."""
+        return self.kind, self.function, self.detail
+
+    def describe(self) -> str:
+        lines = [f"{self.fmu}: {self.kind} in {self.function}: {self.message}",
+                 f"  seed {self.seed}; {len(self.ops)} operations, shrunk in {self.replays} replays "
+                 "(studies/fuzz_fmus.py --replay FILE runs them again):"]
+        return "\n".join(lines + ["    " + json.dumps(op) for op in self.ops])
+
+    def to_json(self) -> str:
+        return json.dumps({"fmu": self.fmu, "kind": self.kind, "function": self.function, "detail": self.detail,
+                           "message": self.message, "seed": self.seed, "ops": self.ops}, indent=1)
+
+
+@dataclass
+class Outcome:
+    ops: list[Op]
+    failure: Failure | None
+    counts: Counter[str] = field(default_factory=Counter)
+    refusals: Counter[tuple[str, str]] = field(default_factory=Counter)
+
+
+def run_in_child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None],
+                 library: LibraryFactory = Library) -> Outcome:
+    """Run body(executor) in a forked child; its recorded operations and what became of it."""
+    with tempfile.NamedTemporaryFile(prefix="fmi_fuzz_", suffix=".jsonl", delete=False) as handle:
+        path = Path(handle.name)
+    try:
+        pid = os.fork()
+        if pid == 0:
+            _child(fmus, body, library, path)
+        _, status = os.waitpid(pid, 0)
+        return _outcome(path.read_text().splitlines(), status)
+    finally:
+        path.unlink(missing_ok=True)
+
+
+def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: LibraryFactory,
+           path: Path) -> None:
+    code = 0
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
+        executor = Executor(fmus, fd, library)
+        end: dict[str, Any] = {}
+        try:
+            body(executor)
+        except Violation as v:
+            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message, "detail": v.detail}
+            code = EXIT_VIOLATION
+        end.update(executor.tally())
+        os.write(fd, (json.dumps({"end": end}) + "\n").encode())
+    except BaseException:
+        os.write(fd, (json.dumps({"bug": traceback.format_exc()}) + "\n").encode())
+        code = EXIT_BUG
+    os._exit(code)
+
+
+def _outcome(lines: list[str], status: int) -> Outcome:
+    records = [json.loads(line) for line in lines]
+    ops = [r["op"] for r in records if "op" in r]
+    blocks = [r.get("block", 0) for r in records if "op" in r]
+    end = next((r["end"] for r in records if "end" in r), None)
+    bug = next((r["bug"] for r in records if "bug" in r), None)
+    if bug is not None:
+        raise RuntimeError(f"the fuzzer itself failed in its child:\n{bug}")
+    last = ops[-1]["f"] if ops else "(none)"
+    failure = None
+    if os.WIFSIGNALED(status):
+        number = os.WTERMSIG(status)
+        if number == signal.SIGPROF:
+            failure = Failure("hang", last, "the call used more than 1 s of CPU", ops)
+        elif number == signal.SIGALRM:
+            failure = Failure("hang", last, "the call took more than 10 s of wall-clock time", ops)
+        else:
+            failure = Failure("crash", last, f"the process died of {signal.Signals(number).name}", ops)
+    elif end is None or os.WEXITSTATUS(status) not in (0, EXIT_VIOLATION):
+        failure = Failure("crash", last, f"the process exited with status {os.WEXITSTATUS(status)}", ops)
+    elif "failure" in end:
+        failure = Failure(end["failure"]["kind"], end["failure"]["function"], end["failure"]["message"], ops,
+                          detail=end["failure"]["detail"])
+    if failure is not None:
+        failure.blocks = blocks
+        if failure.kind == "hang" and last == "fmi2DoStep":
+            failure.detail = "step >= 1 s" if ops[-1]["h"] >= 1.0 else "step < 1 s"
+    outcome = Outcome(ops, failure)
+    tally = end if end is not None else next((r["tally"] for r in reversed(records) if "tally" in r), None)
+    if tally is not None:
+        outcome.counts.update(tally["counts"])
+        outcome.refusals.update({(f, s): n for f, s, n in tally["refusals"]})
+    return outcome
+
+
+def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: str,
+         library: LibraryFactory = Library, longest_step: float = math.inf) -> Outcome:
+    """One generated sequence of about `calls` FMI calls on target, from seed."""
+    def body(executor: Executor) -> None:
+        Generator(random.Random(seed), executor, target, other, longest_step).generate(calls)
+    outcome = run_in_child(fmus, body, library)
+    if outcome.failure is not None:
+        outcome.failure.fmu, outcome.failure.seed = target, seed
+    return outcome
+
+
+def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library) -> Outcome:
+    """The operations again, in a fresh child, every instance freed at the end."""
+    def body(executor: Executor) -> None:
+        executor.replay(ops)
+        executor.free_all()
+    return run_in_child(fmus, body, library)
+
+
+def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
+           library: LibraryFactory = Library) -> Failure:
+    """The failure with as few operations as delta debugging finds within `replays` replays, each
+    candidate replayed in a fresh child and kept if it fails the same way (kind and function):
+    ddmin (complements only) over the generator's blocks of calls, two guesses (only the failing
+    instance's operations; no reading ones), then ddmin over single operations. A
+    replay records only the operations it ran up to its failure, and that record is kept."""
+    best = failure
+    budget = [replays]
+
+    def fails(candidate: list[Op]) -> bool:
+        nonlocal best
+        if budget[0] <= 0:
+            return False
+        budget[0] -= 1
+        found = replay(fmus, candidate + [best.ops[-1]], library).failure
+        if found is None or found.signature != failure.signature or len(found.ops) >= len(best.ops):
+            return False
+        best = found
+        return True
+
+    blocks: dict[int, list[Op]] = {}
+    for op, block in zip(failure.ops[:-1], failure.blocks):
+        blocks.setdefault(block, []).append(op)
+    _ddmin(list(blocks.values()), fails)
+    last = failure.ops[-1]
+    for keep in (lambda op: op.get("i") == last.get("i"), lambda op: op["f"] not in READING):
+        fails([op for op in best.ops[:-1] if keep(op)])
+    _ddmin([[op] for op in best.ops[:-1]], fails)
+    best.fmu, best.seed, best.replays = failure.fmu, failure.seed, replays - budget[0]
+    return best
+
+
+def _ddmin(units: list[list[Op]], fails: Callable[[list[Op]], bool]) -> list[list[Op]]:
+    """Zeller's ddmin with complements only: remove one of n chunks of units while the rest still
+    fails, n doubling when none can go, down to single units."""
+    n = 2
+    while units:
+        size = math.ceil(len(units) / n)
+        for k in range(0, len(units), size):
+            candidate = units[:k] + units[k + size:]
+            if fails([op for unit in candidate for op in unit]):
+                units, n = candidate, max(n - 1, 2)
+                break
+        else:
+            if size == 1:
+                return units
+            n = min(2 * n, len(units))
+    return units
+
+
+@dataclass
+class Report:
+    fmu: str
+    seed: str
+    counts: Counter[str] = field(default_factory=Counter)
+    refusals: Counter[tuple[str, str]] = field(default_factory=Counter)
+    failures: list[Failure] = field(default_factory=list)
+    occurrences: Counter[tuple[str, str, str]] = field(default_factory=Counter)
+    chunks: int = 0
+
+
+def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
+             chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library,
+             stop_after: int | None = None, progress: Callable[[Report], None] | None = None,
+             longest_step: float = math.inf) -> Report:
+    """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
+    seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence); with
+    stop_after, done once that many kinds are found."""
+    other = other or next(n for n in fmus if n != target)
+    report = Report(target, str(seed))
+    done = 0
+    while done < calls:
+        chunk_seed = f"{seed}:{target}:{report.chunks}"
+        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step)
+        report.chunks += 1
+        report.counts.update(outcome.counts)
+        report.refusals.update(outcome.refusals)
+        done += max(sum(outcome.counts.values()), 1)
+        if progress is not None:
+            progress(report)
+        if outcome.failure is not None:
+            report.occurrences[outcome.failure.signature] += 1
+            if report.occurrences[outcome.failure.signature] == 1:
+                report.failures.append(shrink(fmus, outcome.failure, replays, library))
+                if stop_after is not None and len(report.failures) >= stop_after:
+                    break
+    return report
+
+
+def counts_table(reports: list[Report]) -> str:
+    """Calls and refusals per FMI function, one column per FMU."""
+    names = [r.fmu for r in reports]
+    functions = sorted({f for r in reports for f in r.counts} | {f for r in reports for f, _ in r.refusals})
+    width = max([len(f) for f in functions] + [8]) + 12
+    header = f"{'function':<{width}}" + "".join(f"{n:>14}" for n in names)
+    lines = [header, "-" * len(header)]
+    for function in functions:
+        lines.append(f"{function:<{width}}" + "".join(f"{r.counts.get(function, 0):>14}" for r in reports))
+        for status in STATUS[1:] + ("NULL",):
+            if any(r.refusals.get((function, status)) for r in reports):
+                lines.append(f"{'  ' + status:<{width}}" + "".join(f"{r.refusals.get((function, status), 0):>14}"
+                                                                   for r in reports))
+    lines.append("-" * len(header))
+    lines.append(f"{'calls':<{width}}" + "".join(f"{sum(r.counts.values()):>14}" for r in reports))
+    lines.append(f"{'refusals':<{width}}" + "".join(f"{sum(r.refusals.values()):>14}" for r in reports))
+    lines.append(f"{'failures (kinds)':<{width}}" + "".join(f"{sum(r.occurrences.values()):>10} ({len(r.failures)})"
+                                                           for r in reports))
+    return "\n".join(lines)
