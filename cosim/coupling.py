@@ -28,9 +28,12 @@ class _Stage(ctypes.Structure):
                 ("first_link", ctypes.c_size_t), ("link_count", ctypes.c_size_t)]
 
 
+NOT_FINITE = -1  # COUPLING_NOT_FINITE: a call gave a value that is not finite
+
+
 class _Failure(ctypes.Structure):
     _fields_ = [("step", ctypes.c_long), ("status", ctypes.c_int), ("function", ctypes.c_int),
-                ("stage", ctypes.c_int), ("link", ctypes.c_int)]
+                ("stage", ctypes.c_int), ("link", ctypes.c_int), ("index", ctypes.c_int), ("value", ctypes.c_double)]
 
 
 class _Run(ctypes.Structure):
@@ -48,6 +51,8 @@ class FMU(Protocol):
     dll: ctypes.CDLL
 
     def check(self, function: str, status: int, time_s: float) -> None: ...
+
+    def not_finite(self, function: str, reference: int | None, value: float, time_s: float, what: str = "") -> None: ...
 
 
 class Input(Protocol):
@@ -136,5 +141,9 @@ class StepLoop:
         else:
             link = self._inputs[failure.link]
             fmu = link.source if function.startswith("fmi2Get") else link.target
-        fmu.check(function, failure.status, self._run.start_time + failure.step * self._run.macro_step)
+        time_s = self._run.start_time + failure.step * self._run.macro_step
+        if failure.status == NOT_FINITE:
+            what = "the derivative of " if function == "fmi2GetRealOutputDerivatives" else ""
+            fmu.not_finite(function, link.source_refs[failure.index], failure.value, time_s, what)
+        fmu.check(function, failure.status, time_s)
         raise AssertionError(f"the step loop reported status {failure.status} of {function}, which is no failure")

@@ -51,10 +51,23 @@ EXTRAPOLATION_WEIGHTS = np.array([-0.5, 1.5])  # on the values at t - h and t: t
 class CoSimulationError(RuntimeError):
     """An FMU refused a call: which one, when, and what it logged."""
 
-    def __init__(self, component: str, function: str, time_s: float, status: int, log: list[str]):
+    def __init__(self, component: str, function: str, time_s: float, status: int, log: list[str],
+                 what: str | None = None):
         self.component, self.function, self.time, self.status, self.log = component, function, time_s, status, log
         lines = "\n".join(f"  {line}" for line in log[-10:]) or "  (the FMU logged nothing)"
-        super().__init__(f"{component}: {function} returned {STATUS[status]} at t = {time_s:.6g} s; its log:\n{lines}")
+        what = what or f"{component}: {function} returned {STATUS[status]}"
+        super().__init__(f"{what} at t = {time_s:.6g} s; its log:\n{lines}")
+
+
+class NonFiniteError(CoSimulationError):
+    """An FMU handed the master a value that is not finite (NaN or Inf) with fmi2OK or fmi2Warning:
+    which instance of which model, the call, the variable, the value and when."""
+
+    def __init__(self, component: str, model: str, function: str, variable: str, value: float, time_s: float,
+                 log: list[str]):
+        self.model, self.variable, self.value = model, variable, value
+        super().__init__(component, function, time_s, 0, log,
+                         f"{component} (model {model}): {function} gave {variable} = {value}, which is not finite,")
 
 
 class ParameterError(ValueError):
@@ -91,6 +104,8 @@ class Instance:
         self.name = component.name
         self.description = component.description
         self.variables = component.variables
+        self.model = component.description.modelName
+        self._real_names = {v.valueReference: n for n, v in component.variables.items() if v.type == "Real"}
         self.unpacked = unpacked
         self.log: collections.deque[str] = collections.deque(maxlen=50)
         interface = component.description.modelExchange if model_exchange else component.description.coSimulation
@@ -118,8 +133,18 @@ class Instance:
         if status > 1:
             raise CoSimulationError(self.name, function, time_s, status, list(self.log))
 
+    def not_finite(self, function: str, reference: int | None, value: float, time_s: float, what: str = "") -> None:
+        """Raise the NonFiniteError of the Real variable of this value reference (what: e.g. "the
+        derivative of " for an output derivative; reference None: what alone names the value)."""
+        variable = "" if reference is None else self._real_names.get(reference, f"value reference {reference}")
+        raise NonFiniteError(self.name, self.model, function, f"{what}{variable}", value, time_s, list(self.log))
+
     def get(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
         self.check("fmi2GetReal", self.slave.get_real(refs, values), time_s)
+        read = np.frombuffer(values, dtype=np.float64, count=len(refs))
+        if not np.isfinite(read).all():
+            index = int(np.argmin(np.isfinite(read)))
+            self.not_finite("fmi2GetReal", refs[index], float(read[index]), time_s)
 
     def set(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
         self.check("fmi2SetReal", self.slave.set_real(refs, values), time_s)

@@ -52,9 +52,12 @@ class _Link(ctypes.Structure):
                 ("count", ctypes.c_size_t), ("offset", ctypes.c_size_t)]
 
 
+NOT_FINITE = -1  # MONOLITHIC_NOT_FINITE: a call gave a value that is not finite (not recoverable)
+
+
 class _Failure(ctypes.Structure):
     _fields_ = [("time", ctypes.c_double), ("status", ctypes.c_int), ("function", ctypes.c_int),
-                ("stage", ctypes.c_int), ("link", ctypes.c_int)]
+                ("stage", ctypes.c_int), ("link", ctypes.c_int), ("index", ctypes.c_int), ("value", ctypes.c_double)]
 
 
 class _System(ctypes.Structure):
@@ -280,7 +283,9 @@ class _CoupledODE:
 
     # -- the ODE, in tau (monolithic.h) ------------------------------------------------------------
     def segment(self, start: float, length: float) -> None:
+        """The segment's times; the failures of the evaluations before it forgotten."""
         self._system.segment_start, self._system.segment_length = start, length
+        self._system.failure.status = 0
 
     def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
         started = time.perf_counter()
@@ -318,10 +323,13 @@ class _CoupledODE:
         return self._solver_status(status)
 
     def _solver_status(self, status: int) -> int:
-        """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not."""
+        """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not.
+        Recoverable: fmi2Discard (a state the FMU refuses). Not: a value that is not finite handed
+        out with fmi2OK (an FMU that does so is at fault, and CVODE creeping up to where it starts
+        took 10^5 steps of 1e-18 s: measured with tests/corrupt_fmu.py); raise_failure names it."""
         if status == 0:
             return 0
-        return 1 if status == 2 else -1  # fmi2Discard: a state the FMU refuses
+        return 1 if status == 2 else -1
 
     def evaluations(self) -> int:
         return int(self._system.evaluations)
@@ -393,14 +401,20 @@ class _CoupledODE:
     def _read(instance: Instance, call: str, count: int, t: float = 0.0) -> np.ndarray:
         values = (ctypes.c_double * count)()
         status = getattr(instance.slave, call)(values)
-        instance.check({"get_states": "fmi2GetContinuousStates",
-                        "get_nominals": "fmi2GetNominalsOfContinuousStates"}[call], status, t)
-        return np.frombuffer(values, dtype=np.float64, count=count).copy()
+        function = {"get_states": "fmi2GetContinuousStates", "get_nominals": "fmi2GetNominalsOfContinuousStates"}[call]
+        instance.check(function, status, t)
+        read = np.frombuffer(values, dtype=np.float64, count=count).copy()
+        if not np.isfinite(read).all():
+            index = int(np.argmin(np.isfinite(read)))
+            state = instance.description.derivatives[index].variable.derivative.valueReference
+            instance.not_finite(function, state, float(read[index]), t)
+        return read
 
     def raise_failure(self, message: str | None, t: float) -> None:
-        """The failed C call (or the solver's message) as the FMU's CoSimulationError."""
+        """The failed C call (or the solver's message, with the last refusal of the segment's
+        evaluations if there was one) as the FMU's CoSimulationError."""
         failure = self._system.failure
-        if message is not None:
+        if message is not None and failure.status == 0:
             instance = self.instances[0]
             raise CoSimulationError(", ".join(i.name for i in self.instances), "the monolithic reference", t, 3,
                                     [message] + list(instance.log)[-5:])
@@ -410,4 +424,14 @@ class _CoupledODE:
             instance = link.source if function == "fmi2GetReal" else link.target
         else:
             instance = self.instances[failure.stage]
+        if message is not None:
+            instance.log.append(f"[master] then {message}")
+        if failure.status == NOT_FINITE:
+            if function == "fmi2GetReal":
+                reference, what = link.source_refs[failure.index], ""
+            elif function == "fmi2GetDerivatives":
+                reference, what = self._refs[failure.stage][0][failure.index], "the derivative of "
+            else:  # a directional derivative: of one of the stage's derivatives or outputs
+                reference, what = None, f"a directional derivative (value {failure.index} of the call)"
+            instance.not_finite(function, reference, failure.value, failure.time, what)
         raise CoSimulationError(instance.name, function, failure.time, failure.status, list(instance.log))

@@ -1,6 +1,8 @@
 /* The master's step loop: coupling.h. Gauss-Seidel and Jacobi as in cosim.master's docstrings. */
 #include "coupling.h"
 
+#include <math.h>
+
 static int fail(coupling_run *run, long k, int status, coupling_function function, size_t stage, size_t link)
 {
     run->failure.step = k;
@@ -8,7 +10,35 @@ static int fail(coupling_run *run, long k, int status, coupling_function functio
     run->failure.function = (int)function;
     run->failure.stage = (int)stage;
     run->failure.link = (int)link;
+    run->failure.index = -1;
     return status;
+}
+
+/* 0 when the count values a call gave are finite, else COUPLING_NOT_FINITE with the first that is not. */
+static int check_finite(coupling_run *run, long k, const double *values, size_t count, coupling_function function,
+                        size_t stage, size_t link)
+{
+    for (size_t j = 0; j < count; ++j) {
+        if (!isfinite(values[j])) {
+            fail(run, k, COUPLING_NOT_FINITE, function, stage, link);
+            run->failure.index = (int)j;
+            run->failure.value = values[j];
+            return COUPLING_NOT_FINITE;
+        }
+    }
+    return 0;
+}
+
+/* The macro step at whose start the values a stage's link reads at step k hold: k + 1 when the
+ * link's source has stepped already (Gauss-Seidel, a stage before this one), else k. */
+static long step_of_values(const coupling_run *run, size_t s, const coupling_link *link, long k)
+{
+    for (size_t before = 0; before < s && !run->jacobi; ++before) {
+        if (run->stages[before].component == link->source) {
+            return k + 1;
+        }
+    }
+    return k;
 }
 
 /* A ramped link whose source has stepped already: its values at t + h (Gauss-Seidel). */
@@ -30,6 +60,11 @@ static int read_inputs(coupling_run *run, size_t s, long k, double *row)
         if (status > fmi2Warning) {
             return fail(run, k, status, COUPLING_GET_REAL, s, i);
         }
+        status = check_finite(run, k, read, link->count, COUPLING_GET_REAL, s, i);
+        if (status) {
+            run->failure.step = step_of_values(run, s, link, k);
+            return status;
+        }
         if (!run->interpolate || !link->ramped) {
             continue;
         }
@@ -37,6 +72,10 @@ static int read_inputs(coupling_run *run, size_t s, long k, double *row)
             status = (int)link->get_derivatives(link->source, link->source_refs, link->count, run->orders, slopes);
             if (status > fmi2Warning) {
                 return fail(run, k, status, COUPLING_GET_DERIVATIVES, s, i);
+            }
+            status = check_finite(run, k, slopes, link->count, COUPLING_GET_DERIVATIVES, s, i);
+            if (status) {
+                return status;
             }
         } else {
             for (size_t j = 0; j < link->count; ++j) {
@@ -92,6 +131,10 @@ static int read_start(coupling_run *run)
                                             run->history + link->column);
                 if (status > fmi2Warning) {
                     return fail(run, 0, status, COUPLING_GET_REAL, s, i);
+                }
+                status = check_finite(run, 0, run->history + link->column, link->count, COUPLING_GET_REAL, s, i);
+                if (status) {
+                    return status;
                 }
             }
         }
@@ -158,6 +201,10 @@ int coupling_read(coupling_run *run, long k)
             int status = (int)link->get(link->source, link->source_refs, link->count, row + link->column);
             if (status > fmi2Warning) {
                 return fail(run, k, status, COUPLING_GET_REAL, s, i);
+            }
+            status = check_finite(run, k, row + link->column, link->count, COUPLING_GET_REAL, s, i);
+            if (status) {
+                return status;
             }
         }
     }

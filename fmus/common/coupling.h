@@ -14,6 +14,10 @@
  * input is continuous and piecewise linear. History row k of a ramped link holds its values at t
  * (for one whose source steps first: read at step k - 1, at step 0 from the start), slopes row k
  * the rates given.
+ *
+ * Every value read from an FMU (outputs, output derivatives) is checked to be finite before it goes
+ * anywhere: an FMU that hands out NaN or Inf with fmi2OK stops the run at the step it did so, the
+ * failure naming the call, the link and the value's index in it.
  */
 #ifndef COUPLING_H
 #define COUPLING_H
@@ -55,13 +59,18 @@ typedef enum {
     COUPLING_SET_DERIVATIVES = 4
 } coupling_function;
 
-/* The call that returned fmi2Discard or worse. */
+/* What coupling_steps and coupling_read return for a value that is not finite. */
+#define COUPLING_NOT_FINITE (-1)
+
+/* The call that returned fmi2Discard or worse, or gave a value that is not finite. */
 typedef struct {
-    long step; /* macro step index k */
-    int status;
+    long step; /* macro step index k; for a value that is not finite, the step at whose start it holds */
+    int status;   /* the call's status, or COUPLING_NOT_FINITE */
     int function; /* coupling_function */
     int stage;    /* the stage being stepped */
     int link;     /* for the get and set functions, the link's index into links[] */
+    int index;    /* COUPLING_NOT_FINITE: the value's index among the link's, else -1 */
+    double value; /* COUPLING_NOT_FINITE: the value */
 } coupling_failure;
 
 typedef struct {
@@ -81,11 +90,12 @@ typedef struct {
     coupling_failure failure;
 } coupling_run;
 
-/* Macro steps first .. last - 1. Returns 0, or the failed call's status (details in run->failure). */
+/* Macro steps first .. last - 1. Returns 0, the failed call's status or COUPLING_NOT_FINITE (details
+ * in run->failure). */
 COUPLING_API int coupling_steps(coupling_run *run, long first, long last);
 
 /* The sources' outputs at step k into row k of the history, given to no one (the run's last row).
- * Returns 0 or the failed call's status. */
+ * Returns 0, the failed call's status or COUPLING_NOT_FINITE. */
 COUPLING_API int coupling_read(coupling_run *run, long k);
 
 #endif

@@ -12,7 +12,23 @@ static int fail(monolithic_system *system, double t, int status, monolithic_func
     system->failure.function = (int)function;
     system->failure.stage = (int)stage;
     system->failure.link = (int)link;
+    system->failure.index = -1;
     return status;
+}
+
+/* 0 when the count values a call gave are finite, else MONOLITHIC_NOT_FINITE with the first that is not. */
+static int check_finite(monolithic_system *system, double t, const double *values, size_t count,
+                        monolithic_function function, size_t stage, size_t link)
+{
+    for (size_t j = 0; j < count; ++j) {
+        if (!isfinite(values[j])) {
+            fail(system, t, MONOLITHIC_NOT_FINITE, function, stage, link);
+            system->failure.index = (int)j;
+            system->failure.value = values[j];
+            return MONOLITHIC_NOT_FINITE;
+        }
+    }
+    return 0;
 }
 
 int monolithic_set_point(monolithic_system *system, double tau, const double *y)
@@ -39,6 +55,10 @@ int monolithic_set_point(monolithic_system *system, double tau, const double *y)
             if (status > fmi2Warning) {
                 return fail(system, t, status, MONOLITHIC_GET_REAL, s, i);
             }
+            status = check_finite(system, t, values, link->count, MONOLITHIC_GET_REAL, s, i);
+            if (status) {
+                return status;
+            }
             status = (int)link->set(link->target, link->target_refs, link->count, values);
             if (status > fmi2Warning) {
                 return fail(system, t, status, MONOLITHIC_SET_REAL, s, i);
@@ -58,10 +78,14 @@ int monolithic_rates(monolithic_system *system, double tau, const double *y, dou
     for (size_t s = 0; s < system->stage_count; ++s) {
         const monolithic_stage *stage = &system->stages[s];
         double *slice = rates + stage->first_state;
+        const double t = system->segment_start + tau * system->segment_length;
         status = (int)stage->get_derivatives(stage->component, slice, stage->state_count);
         if (status > fmi2Warning) {
-            return fail(system, system->segment_start + tau * system->segment_length, status,
-                        MONOLITHIC_GET_DERIVATIVES, s, 0);
+            return fail(system, t, status, MONOLITHIC_GET_DERIVATIVES, s, 0);
+        }
+        status = check_finite(system, t, slice, stage->state_count, MONOLITHIC_GET_DERIVATIVES, s, 0);
+        if (status) {
+            return status;
         }
         for (size_t i = 0; i < stage->state_count; ++i) {
             slice[i] *= system->segment_length;
@@ -103,7 +127,10 @@ static int partial(monolithic_system *system, size_t s, double t, const fmi2Valu
     const monolithic_stage *stage = &system->stages[s];
     const double seed = 1.0;
     int status = (int)stage->directional(stage->component, unknowns, count, &known, 1, &seed, column);
-    return status > fmi2Warning ? fail(system, t, status, MONOLITHIC_DIRECTIONAL_DERIVATIVE, s, 0) : 0;
+    if (status > fmi2Warning) {
+        return fail(system, t, status, MONOLITHIC_DIRECTIONAL_DERIVATIVE, s, 0);
+    }
+    return check_finite(system, t, column, count, MONOLITHIC_DIRECTIONAL_DERIVATIVE, s, 0);
 }
 
 int monolithic_jacobian_exact(monolithic_system *system, double tau, const double *y, double *jacobian, double *work)

@@ -11,6 +11,10 @@
  * The outputs an FMU gives the others must depend on its states alone (no direct feedthrough):
  * cosim.monolithic checks that from the model descriptions, so that one pass over the links makes
  * every input consistent with the states.
+ *
+ * Every value read from an FMU (outputs, derivatives, directional derivatives) is checked to be
+ * finite: one that is not is reported as MONOLITHIC_NOT_FINITE, a failure of the FMU (one that
+ * cannot evaluate a state says fmi2Discard, for the solver to retry with a smaller step).
  */
 #ifndef MONOLITHIC_H
 #define MONOLITHIC_H
@@ -55,13 +59,18 @@ typedef enum {
     MONOLITHIC_DIRECTIONAL_DERIVATIVE = 6
 } monolithic_function;
 
-/* The first call that returned worse than fmi2Warning. */
+/* What the functions below return for a value that is not finite. */
+#define MONOLITHIC_NOT_FINITE (-1)
+
+/* The last call that returned worse than fmi2Warning or gave a value that is not finite. */
 typedef struct {
     double time;
-    int status;
+    int status;   /* the call's status, or MONOLITHIC_NOT_FINITE */
     int function; /* monolithic_function */
     int stage;
-    int link; /* for MONOLITHIC_GET_REAL and MONOLITHIC_SET_REAL */
+    int link;     /* for MONOLITHIC_GET_REAL and MONOLITHIC_SET_REAL */
+    int index;    /* MONOLITHIC_NOT_FINITE: the value's index among the call's, else -1 */
+    double value; /* MONOLITHIC_NOT_FINITE: the value */
 } monolithic_failure;
 
 typedef struct {
@@ -76,7 +85,8 @@ typedef struct {
 } monolithic_system;
 
 /* Every FMU at time tau with its states from y and its inputs from the others' outputs there.
- * Returns 0 or the failed call's status (details in system->failure). */
+ * Returns 0, the failed call's status or MONOLITHIC_NOT_FINITE (details in system->failure); so do
+ * the functions below. */
 MONOLITHIC_API int monolithic_set_point(monolithic_system *system, double tau, const double *y);
 
 /* d y / d tau at (tau, y). Returns 0, or the failed call's status: fmi2Discard (a state the FMU
