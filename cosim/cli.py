@@ -1,4 +1,5 @@
-"""The `excavator` command."""
+"""The `excavator` command. Ctrl-C ends it with one line and exit status 130 (the heavier modules
+are imported inside main, so that an interrupt while they load is caught too)."""
 from __future__ import annotations
 
 import argparse
@@ -7,12 +8,22 @@ import sys
 import time
 from pathlib import Path
 
-from .machine import ACTUATORS
 from .project import ROOT, build_dir
-from .schema import InputError
+
+INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
 
 
 def main(argv: list[str] | None = None) -> int:
+    try:
+        return _main(argv)
+    except KeyboardInterrupt as interrupt:
+        print(f"excavator: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+        return INTERRUPTED
+
+
+def _main(argv: list[str] | None) -> int:
+    from .schema import InputError
+
     parser = argparse.ArgumentParser(prog="excavator", description="Telescopic robotic excavator co-simulation.")
     commands = parser.add_subparsers(dest="command", required=True)
     plan = commands.add_parser("plan", help="plan a scenario from kinematics alone: plan.csv and figures")
@@ -62,12 +73,11 @@ def main(argv: list[str] | None = None) -> int:
     except RuntimeError as error:  # an FMU refused a call: CoSimulationError names it, the time and its log
         print(f"excavator: error: {error}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
-        return 130
 
 
 def _plan(scenario_file: Path, out: Path | None) -> int:
     from . import planning, plots
+    from .machine import ACTUATORS
     from .kinematics import default
     from .results import output_directory, write_csv, write_json
     from .scenario import load_scenario
@@ -97,6 +107,8 @@ def _plan(scenario_file: Path, out: Path | None) -> int:
 
 
 def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
+    from .machine import ACTUATORS
+
     lo = plan.actuators.min(axis=0)
     hi = plan.actuators.max(axis=0)
     print(f"{name}: {len(plan.time)} samples over {plan.time[-1] - plan.time[0]:.2f} s, planned in {seconds:.2f} s")
@@ -134,16 +146,16 @@ def _run(scenario_file: Path, out: Path | None, assignments: list[str], referenc
 
 def _export(scenario_file: Path, out: Path | None, assignments: list[str]) -> int:
     from .planning import plan_scenario
-    from .run import parse_assignments
+    from .run import checked_parameters
     from .scenario import load_scenario
     from .ssp import export
     from .system import load_system
 
     scenario = load_scenario(scenario_file)
     system = load_system()
+    parameters = checked_parameters(scenario, system, assignments)
     plan = plan_scenario(scenario)
-    target = export(system, scenario, plan, {**scenario.parameters, **parse_assignments(assignments)},
-                    out or ROOT / "results" / f"{scenario.name}.ssp")
+    target = export(system, scenario, plan, parameters, out or ROOT / "results" / f"{scenario.name}.ssp")
     print(f"{scenario.name}: wrote {target} ({target.stat().st_size / 1e6:.1f} MB): {len(system.components)} FMUs, "
           f"{len(system.connections)} connections, {len(system.parameters)} system parameters, "
           f"{plan.time[-1] - plan.time[0]:g} s at {scenario.run.macro_step * 1e3:g} ms macro steps")

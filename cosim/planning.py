@@ -10,9 +10,13 @@ twin that keeps every cylinder away from its stroke ends.
 """
 from __future__ import annotations
 
+import contextlib
 import re
+import signal
+import threading
 
 from dataclasses import dataclass
+from typing import Iterator
 
 import casadi as ca
 import numpy as np
@@ -25,6 +29,25 @@ from .machine import ACTUATORS, JOINTS, load_machine
 from .scenario import KeyPoint, PlanSpec, Scenario
 from .schema import InputError
 from .twin import Twin
+
+
+@contextlib.contextmanager
+def _noting_interrupts(noted: list[int]) -> Iterator[None]:
+    """Ctrl-C (SIGINT) raises KeyboardInterrupt as usual, and is noted (in the main thread, where
+    Python handles signals)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(number: int, frame) -> None:
+        noted.append(number)
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 NODES_PER_SEGMENT = 16  # pitch optimisation nodes per line, ends included
 PITCH_SCAN = np.radians(np.arange(-180.0, 180.0, 1.0))  # initial guess of the optimiser
@@ -303,9 +326,13 @@ def optimise_pitch(spec: PlanSpec, source: str, kin: Kinematics, a3: float, node
     start = kin.inverse(tips[..., 0], tips[..., 1], tips[..., 2], guess, a3).reshape(-1, 5)
     opti.set_initial(angles, start[:, [1, 2, 4]].T)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 500, "tol": 1e-10})
+    interrupted: list[int] = []
     try:
-        solution = opti.solve()
+        with _noting_interrupts(interrupted):
+            solution = opti.solve()
     except RuntimeError as error:
+        if interrupted:  # CasADi reports a Ctrl-C inside IPOPT as a solver failure
+            raise KeyboardInterrupt from None
         raise InputError(source, "plan.keypoints", f"the pitch optimisation failed ({opti.stats()['return_status']}): "
                          f"try plan.pitch = 'keypoints' with a pitch_deg at every key point") from error
     return solution.value(ca.sum1(angles)).reshape(segments, len(nodes))

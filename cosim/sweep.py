@@ -100,9 +100,10 @@ def _run_on_dask(bundle: Bundle, todo: dict[str, tuple[int, dict[str, float]]], 
         meter.close()
     except KeyboardInterrupt:
         total, failed = store.count()
-        sys.stderr.write(f"\ninterrupted: {total} runs kept in {store.path} ({failed} failed); "
-                         "the same command runs the rest\n")
-        raise
+        if show:
+            sys.stderr.write("\n")  # below the progress line
+        raise KeyboardInterrupt(f"interrupted: {total} runs kept in {store.path} ({failed} failed); "
+                                "the same command runs the rest") from None
     finally:
         if client is not None:
             client.close()

@@ -13,7 +13,6 @@ import math
 import re
 import shutil
 import sqlite3
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from scipy import stats
 
 from .designs import SobolLayout
 from .project import ROOT
+from .results import interrupts_held, remove_stale, replace_directory, staging_directory
 from .schema import InputError
 from .sweep_file import Sweep, kpi_unit, loads_sweep
 from .sweep_plots import heat_map, kpi_figure, sensitivity_figure
@@ -157,17 +157,22 @@ def report(directory: Path) -> list[Path]:
     sweep = sweep_of(meta, database)
     runs = collect(sweep, rows)
     table = sensitivity(sweep, runs)
-    staging = Path(tempfile.mkdtemp(prefix=".report.", dir=directory))
+    remove_stale(directory / "figures")
+    staging: Path | None = None
     try:
+        with interrupts_held():  # a Ctrl-C while it is made comes once it has a name, to remove
+            staging = staging_directory(directory / "report")
         figures = staging / "figures"
         figures.mkdir()
         _figures(sweep, runs, table, figures)
         _write_sensitivity(staging / "sensitivity.csv", table)
         _write_best(staging / "best.md", sweep, runs)
         _write_summary(staging / "summary.md", sweep, runs, meta)
-        written = _move_in(staging, directory)
+        with interrupts_held():  # the tables and figures replaced together
+            written = _move_in(staging, directory)
     finally:
-        shutil.rmtree(staging, ignore_errors=True)
+        if staging is not None:
+            shutil.rmtree(staging, ignore_errors=True)
     return written
 
 
@@ -232,12 +237,7 @@ def _move_in(staging: Path, directory: Path) -> list[Path]:
     for item in sorted(staging.iterdir()):
         target = directory / item.name
         if item.is_dir():
-            previous = directory / f".{item.name}.previous"
-            shutil.rmtree(previous, ignore_errors=True)
-            if target.exists():
-                target.rename(previous)
-            item.rename(target)
-            shutil.rmtree(previous, ignore_errors=True)
+            replace_directory(item, target)
             written += sorted(target.iterdir())
         else:
             item.replace(target)
