@@ -25,6 +25,7 @@ import collections
 import ctypes
 import dataclasses
 import difflib
+import math
 import sys
 import tempfile
 import time
@@ -71,7 +72,31 @@ class NonFiniteError(CoSimulationError):
 
 
 class ParameterError(ValueError):
-    """A --set or scenario parameter that no FMU has, or that the system sets itself."""
+    """A --set or scenario parameter that no FMU has, that the system sets itself, or whose value
+    the FMU's model description does not allow; key and reason when it is about one parameter."""
+
+    def __init__(self, message: str, key: str = "", reason: str = ""):
+        super().__init__(message)
+        self.key, self.reason = key, reason
+
+
+def _refused(key: str, reason: str) -> ParameterError:
+    return ParameterError(f"{key}: {reason}", key, reason)
+
+
+def _checked(key: str, instance: str, name: str, variable, value: float) -> float:
+    """The value, if the variable's type and declared range (its model description) allow it."""
+    value = float(value)
+    if not math.isfinite(value):
+        raise _refused(key, f"{value} is not finite")
+    if variable.type == "Integer" and value != int(value):
+        raise _refused(key, f"{value:g}: {instance}.{name} is an Integer")
+    low = float(variable.min) if variable.min is not None else -math.inf
+    high = float(variable.max) if variable.max is not None else math.inf
+    if not low <= value <= high:
+        raise _refused(key, f"{value:g} is outside the range {instance}.{name} declares, [{low:g}, {high:g}]"
+                            + (f" ({variable.unit})" if getattr(variable, "unit", None) else ""))
+    return value
 
 
 @dataclass(frozen=True)
@@ -96,6 +121,20 @@ class UnpackedFMUs(Protocol):
         ...
 
 
+class Finite:
+    """Whether the values of a ctypes buffer are all finite, through a NumPy view made once (a
+    view made per call costs more than the check itself)."""
+
+    def __init__(self, values: ctypes.Array):
+        self.values = np.ctypeslib.as_array(values)
+
+    def finite(self) -> bool:
+        return bool(np.isfinite(self.values).all())
+
+    def first_not_finite(self) -> int:
+        return int(np.argmin(np.isfinite(self.values)))
+
+
 class Instance:
     """One FMU in the loop: FMI calls on buffers made once, its log kept for error reports. A
     Co-Simulation instance, or with model_exchange a Model Exchange one (cosim.monolithic)."""
@@ -118,6 +157,9 @@ class Instance:
                                                               component.description.guid, self.name, self._logged)
         except InstantiationError:
             raise CoSimulationError(self.name, "fmi2Instantiate", 0.0, 3, list(self.log)) from None
+        except OSError as error:  # the binary is missing or cannot be loaded
+            raise CoSimulationError(self.name, "loading its binary", 0.0, 3, [str(error)],
+                                    f"{self.name} ({component.source}): its binary cannot be loaded") from None
         self.component, self.dll = self.slave.component, self.slave.dll
 
     def _logged(self, status: int, message: str) -> None:
@@ -139,12 +181,14 @@ class Instance:
         variable = "" if reference is None else self._real_names.get(reference, f"value reference {reference}")
         raise NonFiniteError(self.name, self.model, function, f"{what}{variable}", value, time_s, list(self.log))
 
-    def get(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
+    def get(self, refs: ctypes.Array, values: ctypes.Array, time_s: float, view: Finite | None = None) -> None:
+        """fmi2GetReal into values, checked finite (view: a Finite of values, kept by a caller that
+        reads often)."""
         self.check("fmi2GetReal", self.slave.get_real(refs, values), time_s)
-        read = np.frombuffer(values, dtype=np.float64, count=len(refs))
-        if not np.isfinite(read).all():
-            index = int(np.argmin(np.isfinite(read)))
-            self.not_finite("fmi2GetReal", refs[index], float(read[index]), time_s)
+        view = view or Finite(values)
+        if not view.finite():
+            index = view.first_not_finite()
+            self.not_finite("fmi2GetReal", refs[index], float(view.values[index]), time_s)
 
     def set(self, refs: ctypes.Array, values: ctypes.Array, time_s: float) -> None:
         self.check("fmi2SetReal", self.slave.set_real(refs, values), time_s)
@@ -175,11 +219,12 @@ class Link:
         self.source, self.target = source, target
         self.source_refs, self.target_refs = source.references(source_names), target.references(target_names)
         self.values = (ctypes.c_double * len(source_names))()
+        self._finite = Finite(self.values)
         self.names = tuple(f"{target.name}.{n}" for n in target_names)
         self.offset = 0  # its first column in the run's coupling history
 
     def pull(self, time_s: float) -> None:
-        self.source.get(self.source_refs, self.values, time_s)
+        self.source.get(self.source_refs, self.values, time_s, self._finite)
         self.target.set(self.target_refs, self.values, time_s)
 
 
@@ -199,7 +244,8 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
     """Per component, its parameter values: a system parameter's on each of its bindings, an
     'instance.parameter' on its own. Refused: names no FMU has (with the near matches), a bound
     parameter set directly (the message names its system parameter), the initial pose (the
-    plan's)."""
+    plan's), a value that is not finite, outside the range the FMU declares (min, max) or not
+    whole for an Integer (which the FMU would refuse at fmi2SetReal, or truncate)."""
     names = {c.name: c.variables for c in system.components}
     bound, pose = system.bound(), set(system.initial_pose)
     resolved: dict[str, dict[str, float]] = {name: {} for name in names}
@@ -207,28 +253,27 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
         shared = system.parameter(key)
         if shared is not None:
             for component, variable in shared.bindings:
-                resolved[component][variable] = float(value)
+                resolved[component][variable] = _checked(key, component, variable, names[component][variable], value)
             continue
         name, _, variable = key.partition(".")
         if name not in names:
             near = difflib.get_close_matches(name, names, n=3) or difflib.get_close_matches(
                 key, [p.name for p in system.parameters], n=3)
-            raise ParameterError(f"{key}: no instance {name!r} and no system parameter of that name"
-                                 + (f"; did you mean {', '.join(near)}?" if near else
-                                    f" (instances: {', '.join(names)})"))
+            raise _refused(key, f"no instance {name!r} and no system parameter of that name"
+                           + (f"; did you mean {', '.join(near)}?" if near else f" (instances: {', '.join(names)})"))
         known = names[name]
         if variable not in known or known[variable].causality != "parameter":
             candidates = [n for n, v in known.items() if v.causality == "parameter"]
             near = difflib.get_close_matches(variable, candidates, n=3, cutoff=0.5)
             hint = f"; did you mean {', '.join(f'{name}.{n}' for n in near)}?" if near else ""
-            raise ParameterError(f"{key}: {name} has no parameter {variable!r}{hint}")
+            raise _refused(key, f"{name} has no parameter {variable!r}{hint}")
         if (name, variable) in bound:
             shared = system.parameter(bound[(name, variable)])
-            raise ParameterError(f"{key} is bound to the system parameter {shared.name}: set {shared.name}, which "
-                                 f"sets {', '.join(f'{c}.{v}' for c, v in shared.bindings)}")
+            raise _refused(key, f"bound to the system parameter {shared.name}: set {shared.name}, which sets "
+                                f"{', '.join(f'{c}.{v}' for c, v in shared.bindings)}")
         if (name, variable) in pose:
-            raise ParameterError(f"{key} is the plan's first pose: change the scenario's plan instead")
-        resolved[name][variable] = float(value)
+            raise _refused(key, "the plan's first pose: change the scenario's plan instead")
+        resolved[name][variable] = _checked(key, name, variable, known[variable], value)
     return resolved
 
 
@@ -240,6 +285,7 @@ class Records:
         self._names = {c.name: c.real_outputs() for c in components}
         self._refs = {name: instances[name].references(names) for name, names in self._names.items()}
         self._values = {name: (ctypes.c_double * len(names))() for name, names in self._names.items()}
+        self._finite = {name: Finite(values) for name, values in self._values.items()}
         self._table = np.empty((rows, sum(len(names) for names in self._names.values())))
         self._times = np.empty(rows)
         self._count = 0
@@ -247,7 +293,7 @@ class Records:
     def take(self, t: float) -> None:
         offset = 0
         for name, names in self._names.items():
-            self._instances[name].get(self._refs[name], self._values[name], t)
+            self._instances[name].get(self._refs[name], self._values[name], t, self._finite[name])
             n = len(names)
             self._table[self._count, offset:offset + n] = np.frombuffer(self._values[name], dtype=np.float64, count=n)
             offset += n

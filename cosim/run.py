@@ -12,12 +12,14 @@ import numpy as np
 from . import __version__
 from .kinematics import default as default_kinematics
 from .machine import ACTUATORS, load_machine
-from .master import CoSimulation, RunResult, Settings, UnpackedFMUs, console_progress
+from .master import (CoSimulation, ParameterError, RunResult, Settings, UnpackedFMUs, console_progress,
+                     resolve_parameters)
 from .monolithic import ALGORITHM, Monolithic
 from .planning import Plan, plan_scenario
 from .reference import coupling_error, pressure_difference, tip_distance
 from .results import output_directory, write_csv, write_json
 from .scenario import Scenario, load_scenario
+from .schema import InputError
 from .system import System, load_system
 
 
@@ -46,6 +48,24 @@ def parse_assignments(assignments: list[str]) -> dict[str, float]:
         except ValueError:
             raise ValueError(f"--set {text!r}: {value!r} is not a number") from None
     return values
+
+
+def checked_parameters(scenario: Scenario, system: System, assignments: list[str]) -> dict[str, float]:
+    """The scenario's [parameters] under the --set ones, each checked against the FMUs before
+    anything runs (cosim.master.resolve_parameters): a bad scenario entry is named by its file
+    and key, a bad --set as given."""
+    try:
+        resolve_parameters(system, scenario.parameters)
+    except ParameterError as error:
+        if not error.key:
+            raise
+        raise InputError(scenario.path, f'parameters."{error.key}"', error.reason) from None
+    given = parse_assignments(assignments)
+    try:
+        resolve_parameters(system, given)
+    except ParameterError as error:
+        raise ParameterError(f"--set {error}", error.key, error.reason) from None
+    return {**scenario.parameters, **given}
 
 
 MECHANICS, HYDRAULICS = "Mechanics", "Hydraulics"  # the models whose outputs the KPIs read
@@ -166,9 +186,9 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
     if reference and scenario.run.algorithm == ALGORITHM:
         raise ValueError(f"{scenario_file}: run.algorithm = \"{ALGORITHM}\" is the reference itself: --reference "
                          "compares a co-simulation against it")
-    plan = plan_scenario(scenario)
     system = load_system()
-    parameters = {**scenario.parameters, **parse_assignments(assignments)}
+    parameters = checked_parameters(scenario, system, assignments)
+    plan = plan_scenario(scenario)
     target = out or root / "results" / scenario.name
     result = simulate(scenario, plan, system, parameters, console_progress(scenario.name) if progress else None)
     report = summary(scenario, plan, system, result, parameters)

@@ -235,7 +235,12 @@ def load_system(path: Path = SYSTEM_FILE, sources: Mapping[str, Path] | None = N
                              f"{source} is missing: build the FMUs first (`make build` or `excavator build`)")
         if entry["name"] in components or "." in entry["name"]:
             raise InputError(path, f"components[{index}].name", f"{entry['name']!r} is taken or has a dot")
-        components[entry["name"]] = Component(entry["name"], source, read_model_description(str(source)))
+        try:
+            description = read_model_description(str(source))
+        except Exception as error:  # noqa: BLE001 - whatever FMPy finds wrong with the file (zip, XML, schema)
+            raise InputError(path, f"components[{index}].source",
+                             f"{source} is not an FMU that can be read: {type(error).__name__}: {error}") from None
+        components[entry["name"]] = Component(entry["name"], source, description)
     reader = _Reader(path, components)
     spec = data["system"]
     coupled = _component_names(reader, "system.coupled", spec["coupled"])

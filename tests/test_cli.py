@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from cosim import cli
 from cosim.project import ROOT
 from cosim.results import read_csv
 
@@ -95,3 +96,110 @@ def test_missing_scenario_file(tmp_path: Path):
     result = excavator("plan", str(tmp_path / "nope.toml"))
     assert result.returncode == 2
     assert result.stderr.strip() == f"excavator: error: {tmp_path / 'nope.toml'}: no such file"
+
+
+# `excavator run` under bad input: each refused before anything runs, with one line naming the
+# file, the key, the value and what is allowed, exit status 2, nothing written
+BAD_RUNS = {
+    "zero macro step": (LEVELING.replace("macro_step_s = 0.001", "macro_step_s = 0.0"), [],
+                        "{scenario}: run.macro_step_s: 0.0 s is outside the allowed range (0.0, 0.1]"),
+    "negative macro step": (LEVELING.replace("macro_step_s = 0.001", "macro_step_s = -0.001"), [],
+                            "{scenario}: run.macro_step_s: -0.001 s is outside the allowed range (0.0, 0.1]"),
+    "zero output interval": (LEVELING.replace("output_interval_s = 0.01", "output_interval_s = 0.0"), [],
+                             "{scenario}: run.output_interval_s: 0.0 s is outside the allowed range (0.0, 10.0]"),
+    "negative stop time": (LEVELING.replace("time_s = 10.0", "time_s = -1.0"), [],
+                           "{scenario}: plan.keypoints[1].time_s: -1.0 s is outside the allowed range [0.0, inf]"),
+    "zero duration": (LEVELING.replace("time_s = 10.0", "time_s = 0.0"), [],
+                      "{scenario}: plan.keypoints[1].time_s: 0.0 s is not after the previous key point"),
+    "unknown scenario parameter": (LEVELING.replace('"controller.boom.ap"', '"controller.boom.apx"'), [],
+                                   '{scenario}: parameters."controller.boom.apx": controller has no parameter '
+                                   "'boom.apx'; did you mean controller.boom.ap"),
+    "scenario parameter out of range": (LEVELING.replace('"controller.boom.ap" = ', '"controller.boom.ap" = -'), [],
+                                        '{scenario}: parameters."controller.boom.ap": -'),
+    "scenario parameter not finite": (LEVELING.replace('"controller.boom.ap" = 5.0', '"controller.boom.ap" = nan'), [],
+                                      '{scenario}: parameters."controller.boom.ap": nan the parameter\'s unit is not '
+                                      "finite"),
+    "integer parameter not whole": (LEVELING, ["--set", "boom.count=1.5"],
+                                    "--set boom.count: 1.5: hydraulics.boom.count is an Integer"),
+    "--set out of range": (LEVELING, ["--set", "controller.sample_time=-0.005"],
+                           "--set controller.sample_time: -0.005 is outside the range controller.sample_time "
+                           "declares, [0, "),
+    "--set not finite": (LEVELING, ["--set", "controller.boom.ap=inf"], "--set controller.boom.ap: inf is not finite"),
+    "--set unknown": (LEVELING, ["--set", "mechanics.soil.cohesin=1"],
+                      "--set mechanics.soil.cohesin: mechanics has no parameter 'soil.cohesin'; did you mean "
+                      "mechanics.soil.cohesion"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_RUNS)
+def test_bad_run_input_is_one_line_error_and_writes_nothing(tmp_path: Path, case: str, capsys):
+    text, arguments, expected = BAD_RUNS[case]
+    for edited in ('"controller.boom.ap" = 5.0', "macro_step_s = 0.001", "output_interval_s = 0.01", "time_s = 10.0"):
+        assert edited in LEVELING  # what the cases edit
+    scenario = tmp_path / "bad.toml"
+    scenario.write_text(text)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(scenario), "--out", str(out), *arguments]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("excavator: error: " + expected.format(scenario=scenario)), lines[0]
+    assert captured.out == ""
+    assert list(tmp_path.iterdir()) == [scenario]
+
+
+def system_with(tmp_path: Path, mechanics: Path) -> Path:
+    path = tmp_path / "system.toml"
+    path.write_text((ROOT / "scenarios" / "system.toml").read_text().replace('"build/fmus/Mechanics.fmu"',
+                                                                             f'"{mechanics}"'))
+    return path
+
+
+def test_missing_or_unreadable_fmu_is_one_line_error(tmp_path: Path, monkeypatch, capsys):
+    """The system's FMU missing, not a zip archive, or cut short: exit status 2 with one line naming
+    the system file, the key and the FMU; nothing written."""
+    from cosim import run as run_module
+    from cosim.system import load_system
+
+    truncated = tmp_path / "truncated.fmu"
+    truncated.write_bytes((ROOT / "build" / "fmus" / "Mechanics.fmu").read_bytes()[:50_000])
+    (tmp_path / "text.fmu").write_text("not an FMU\n")
+    scenario = tmp_path / "leveling.toml"
+    scenario.write_text(LEVELING)
+    for fmu, words in ((tmp_path / "missing.fmu", "is missing"), (tmp_path / "text.fmu", "is not an FMU that can be read"),
+                       (truncated, "is not an FMU that can be read: BadZipFile")):
+        system = system_with(tmp_path, fmu)
+        monkeypatch.setattr(run_module, "load_system", lambda: load_system(system))
+        assert cli.main(["run", str(scenario), "--out", str(tmp_path / "out")]) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1
+        assert lines[0].startswith(f"excavator: error: {system}: components[3].source: {fmu} {words}")
+        assert sorted(p.name for p in tmp_path.iterdir()) == sorted(
+            ["leveling.toml", "system.toml", "truncated.fmu", "text.fmu"])
+
+
+def test_fmu_whose_binary_cannot_be_loaded(tmp_path: Path, monkeypatch, capsys):
+    """An FMU whose model description reads but whose binary is not a shared library: exit status
+    1, the instance and its FMU named, no traceback, nothing written. (A binary cut short, an ELF
+    header with its mapped segments past the end of the file, can make dlopen itself die of
+    SIGBUS: no importer survives that.)"""
+    import zipfile
+
+    from cosim import run as run_module
+    from cosim.system import load_system
+
+    broken = tmp_path / "Mechanics.fmu"
+    with zipfile.ZipFile(ROOT / "build" / "fmus" / "Mechanics.fmu") as source, \
+            zipfile.ZipFile(broken, "w") as target:
+        for item in source.infolist():
+            data = source.read(item)
+            target.writestr(item, b"not a shared library\n" if item.filename.endswith(".so") else data)
+    system = system_with(tmp_path, broken)
+    monkeypatch.setattr(run_module, "load_system", lambda: load_system(system))
+    scenario = tmp_path / "leveling.toml"
+    scenario.write_text(LEVELING)
+    assert cli.main(["run", str(scenario), "--out", str(tmp_path / "out")]) == 1
+    error = capsys.readouterr().err
+    assert error.startswith(f"excavator: error: mechanics ({broken}): its binary cannot be loaded")
+    assert "Traceback" not in error
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Mechanics.fmu", "leveling.toml", "system.toml"]
