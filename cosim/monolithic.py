@@ -19,6 +19,7 @@ RunResult.integrator.
 """
 from __future__ import annotations
 
+import collections
 import ctypes
 import time
 from functools import lru_cache
@@ -128,7 +129,7 @@ class Monolithic(CoSimulation):
                                                    for i in coupled)
         solver = ode("cvode", system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
                      nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
-                     one_step_compute=one_step)
+                     one_step_compute=one_step, err_handler=system.solver_said)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
         k = 0
@@ -168,6 +169,8 @@ class Monolithic(CoSimulation):
                     values = result.tstop
                 elif result.flag == StatusEnum.SUCCESS:
                     values = result.values
+                elif system.interrupted:
+                    raise KeyboardInterrupt
                 else:
                     system.raise_failure(f"CVODE: {result.message}", t + tau * (t_next - t))
                 tau = float(np.ravel(values.t)[-1])
@@ -280,6 +283,8 @@ class _CoupledODE:
         self.jacobians = 0
         self._restarted = False
         self.rhs_calls, self.rhs_seconds = 0, 0.0
+        self.interrupted = False  # a Ctrl-C came inside a callback
+        self.solver_log: collections.deque[str] = collections.deque(maxlen=5)
 
     # -- the ODE, in tau (monolithic.h) ------------------------------------------------------------
     def segment(self, start: float, length: float) -> None:
@@ -288,19 +293,38 @@ class _CoupledODE:
         self._system.failure.status = 0
 
     def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
-        started = time.perf_counter()
-        self._y[:] = y
-        status = self._rates(self._address, tau, self._y_address, self._ydot_address)
-        ydot[:] = self._ydot
-        self.rhs_calls += 1
-        self.rhs_seconds += time.perf_counter() - started
-        return self._solver_status(status)
+        try:
+            started = time.perf_counter()
+            self._y[:] = y
+            status = self._rates(self._address, tau, self._y_address, self._ydot_address)
+            ydot[:] = self._ydot
+            self.rhs_calls += 1
+            self.rhs_seconds += time.perf_counter() - started
+            return self._solver_status(status)
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def solver_said(self, code: int, module: bytes, function: bytes, message: bytes, user_data=None) -> None:
+        """CVODE's warnings and errors, kept for an error report instead of printed on stderr."""
+        self.solver_log.append(f"[{module.decode()} {'warning' if code > 0 else 'error'}] {message.decode()}")
+
+    def _interrupted(self) -> int:
+        """A Ctrl-C inside a callback of CVODE: noted, and CVODE stopped (an exception left
+        pending in scikits.odes' callback came out as a SystemError); run() raises it again."""
+        self.interrupted = True
+        return -1
 
     def restart(self) -> None:
         """The solver restarts (a new segment): see jacobian()."""
         self._restarted = True
 
     def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+        try:
+            return self._jacobian_into(tau, y, fy, jacobian)
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def _jacobian_into(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
         # scikits.odes' init_step evaluates the Jacobian once at the segment's start, which CVODE
         # then does not use (its first step asks for its own): that request gets the last one
         # computed instead of a state_count evaluations (results bitwise equal, even with zeros
@@ -417,7 +441,7 @@ class _CoupledODE:
         if message is not None and failure.status == 0:
             instance = self.instances[0]
             raise CoSimulationError(", ".join(i.name for i in self.instances), "the monolithic reference", t, 3,
-                                    [message] + list(instance.log)[-5:])
+                                    [message, *self.solver_log] + list(instance.log)[-5:])
         function = FUNCTIONS[failure.function]
         if function in ("fmi2GetReal", "fmi2SetReal"):
             link = self._inner[failure.link]

@@ -203,3 +203,29 @@ def test_fmu_whose_binary_cannot_be_loaded(tmp_path: Path, monkeypatch, capsys):
     assert error.startswith(f"excavator: error: mechanics ({broken}): its binary cannot be loaded")
     assert "Traceback" not in error
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Mechanics.fmu", "leveling.toml", "system.toml"]
+
+
+def test_excavator_sweep_reports_a_failed_point_with_its_settings(tmp_path: Path):
+    """A sweep point the master refuses (a sample time that is no whole multiple of the macro
+    step): stored as failed, and `excavator sweep` names it with its settings and the reason."""
+    (tmp_path / "short.toml").write_text(LEVELING.replace("time_s = 10.0", "time_s = 1.0")
+                                         .replace("[5500.0, 0.0, -1000.0]", "[7400.0, 0.0, -1000.0]"))
+    sweep_file = tmp_path / "grid.toml"
+    sweep_file.write_text("""
+[sweep]
+name = "failing"
+scenario = "short.toml"
+[design]
+kind = "grid"
+[[parameters]]
+name = "controller.sample_time"
+values = [0.0025, 0.005]
+[kpis]
+keep = ["tip_error_mm.max_distance"]
+rank_by = "tip_error_mm.max_distance"
+""")
+    result = excavator("sweep", str(sweep_file), "--out", str(tmp_path / "out"), "--workers", "1")
+    assert result.returncode == 0, result.stderr
+    assert "2 points, 2 runs stored (1 failed)" in result.stdout
+    assert ("  failed: point 0 (controller.sample_time=0.0025): controller.sample_time = 0.0025 s must be a whole "
+            "multiple of the macro step 0.001 s") in result.stdout

@@ -183,3 +183,48 @@ def test_ctrl_c_while_the_directory_is_replaced_waits_for_it(tmp_path, monkeypat
             (directory / "file").write_text("new")
     assert (target / "file").read_text() == "new"
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
+
+
+def test_ctrl_c_inside_cvode_is_a_keyboard_interrupt(monkeypatch):
+    """SIGINT while CVODE evaluates the monolithic reference's right-hand side (a callback from C):
+    KeyboardInterrupt out of the run (an exception left pending in scikits.odes' callback came
+    out as a SystemError, and CVODE printed its own error on stderr)."""
+    import dataclasses
+
+    import numpy as np
+
+    from cosim import kinematics as kin
+    from cosim import monolithic
+    from cosim.master import Settings
+    from cosim.planning import plan_path
+    from cosim.scenario import KeyPoint, load_scenario
+    from cosim.system import load_system
+
+    scenario = load_scenario(LEVELING)
+    start = scenario.plan.keypoints[0].tip
+    points = (KeyPoint(0.0, start, None), KeyPoint(1.0, start + np.array([-0.1, 0.0, 0.0]), None))
+    plan = plan_path(dataclasses.replace(scenario.plan, keypoints=points), str(LEVELING), kin.default())
+    made = monolithic._CoupledODE.__init__
+    calls = []
+
+    def interrupting(self, *arguments) -> None:
+        made(self, *arguments)
+        rates = self._rates
+
+        def evaluate(*values):
+            calls.append(1)
+            if len(calls) == 200:
+                os.kill(os.getpid(), signal.SIGINT)
+            return rates(*values)
+
+        self._rates = evaluate
+
+    monkeypatch.setattr(monolithic._CoupledODE, "__init__", interrupting)
+    simulation = monolithic.Monolithic(load_system(), plan, Settings(algorithm="monolithic"),
+                                       {"mechanics.soil.profile_z[0]": -5.0})
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            simulation.run()
+    finally:
+        simulation.free()
+    assert 200 <= len(calls) < 300
