@@ -19,6 +19,7 @@ RunResult.integrator.
 """
 from __future__ import annotations
 
+import collections
 import ctypes
 import time
 from functools import lru_cache
@@ -52,9 +53,12 @@ class _Link(ctypes.Structure):
                 ("count", ctypes.c_size_t), ("offset", ctypes.c_size_t)]
 
 
+NOT_FINITE = -1  # MONOLITHIC_NOT_FINITE: a call gave a value that is not finite (not recoverable)
+
+
 class _Failure(ctypes.Structure):
     _fields_ = [("time", ctypes.c_double), ("status", ctypes.c_int), ("function", ctypes.c_int),
-                ("stage", ctypes.c_int), ("link", ctypes.c_int)]
+                ("stage", ctypes.c_int), ("link", ctypes.c_int), ("index", ctypes.c_int), ("value", ctypes.c_double)]
 
 
 class _System(ctypes.Structure):
@@ -125,7 +129,7 @@ class Monolithic(CoSimulation):
                                                    for i in coupled)
         solver = ode("cvode", system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
                      nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
-                     one_step_compute=one_step)
+                     one_step_compute=one_step, err_handler=system.solver_said)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
         k = 0
@@ -165,6 +169,8 @@ class Monolithic(CoSimulation):
                     values = result.tstop
                 elif result.flag == StatusEnum.SUCCESS:
                     values = result.values
+                elif system.interrupted:
+                    raise KeyboardInterrupt
                 else:
                     system.raise_failure(f"CVODE: {result.message}", t + tau * (t_next - t))
                 tau = float(np.ravel(values.t)[-1])
@@ -277,25 +283,48 @@ class _CoupledODE:
         self.jacobians = 0
         self._restarted = False
         self.rhs_calls, self.rhs_seconds = 0, 0.0
+        self.interrupted = False  # a Ctrl-C came inside a callback
+        self.solver_log: collections.deque[str] = collections.deque(maxlen=5)
 
     # -- the ODE, in tau (monolithic.h) ------------------------------------------------------------
     def segment(self, start: float, length: float) -> None:
+        """The segment's times; the failures of the evaluations before it forgotten."""
         self._system.segment_start, self._system.segment_length = start, length
+        self._system.failure.status = 0
 
     def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
-        started = time.perf_counter()
-        self._y[:] = y
-        status = self._rates(self._address, tau, self._y_address, self._ydot_address)
-        ydot[:] = self._ydot
-        self.rhs_calls += 1
-        self.rhs_seconds += time.perf_counter() - started
-        return self._solver_status(status)
+        try:
+            started = time.perf_counter()
+            self._y[:] = y
+            status = self._rates(self._address, tau, self._y_address, self._ydot_address)
+            ydot[:] = self._ydot
+            self.rhs_calls += 1
+            self.rhs_seconds += time.perf_counter() - started
+            return self._solver_status(status)
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def solver_said(self, code: int, module: bytes, function: bytes, message: bytes, user_data=None) -> None:
+        """CVODE's warnings and errors, kept for an error report instead of printed on stderr."""
+        self.solver_log.append(f"[{module.decode()} {'warning' if code > 0 else 'error'}] {message.decode()}")
+
+    def _interrupted(self) -> int:
+        """A Ctrl-C inside a callback of CVODE: noted, and CVODE stopped (an exception left
+        pending in scikits.odes' callback came out as a SystemError); run() raises it again."""
+        self.interrupted = True
+        return -1
 
     def restart(self) -> None:
         """The solver restarts (a new segment): see jacobian()."""
         self._restarted = True
 
     def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+        try:
+            return self._jacobian_into(tau, y, fy, jacobian)
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def _jacobian_into(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
         # scikits.odes' init_step evaluates the Jacobian once at the segment's start, which CVODE
         # then does not use (its first step asks for its own): that request gets the last one
         # computed instead of a state_count evaluations (results bitwise equal, even with zeros
@@ -318,10 +347,13 @@ class _CoupledODE:
         return self._solver_status(status)
 
     def _solver_status(self, status: int) -> int:
-        """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not."""
+        """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not.
+        Recoverable: fmi2Discard (a state the FMU refuses). Not: a value that is not finite handed
+        out with fmi2OK (an FMU that does so is at fault, and CVODE creeping up to where it starts
+        took 10^5 steps of 1e-18 s: measured with tests/corrupt_fmu.py); raise_failure names it."""
         if status == 0:
             return 0
-        return 1 if status == 2 else -1  # fmi2Discard: a state the FMU refuses
+        return 1 if status == 2 else -1
 
     def evaluations(self) -> int:
         return int(self._system.evaluations)
@@ -393,21 +425,37 @@ class _CoupledODE:
     def _read(instance: Instance, call: str, count: int, t: float = 0.0) -> np.ndarray:
         values = (ctypes.c_double * count)()
         status = getattr(instance.slave, call)(values)
-        instance.check({"get_states": "fmi2GetContinuousStates",
-                        "get_nominals": "fmi2GetNominalsOfContinuousStates"}[call], status, t)
-        return np.frombuffer(values, dtype=np.float64, count=count).copy()
+        function = {"get_states": "fmi2GetContinuousStates", "get_nominals": "fmi2GetNominalsOfContinuousStates"}[call]
+        instance.check(function, status, t)
+        read = np.frombuffer(values, dtype=np.float64, count=count).copy()
+        if not np.isfinite(read).all():
+            index = int(np.argmin(np.isfinite(read)))
+            state = instance.description.derivatives[index].variable.derivative.valueReference
+            instance.not_finite(function, state, float(read[index]), t)
+        return read
 
     def raise_failure(self, message: str | None, t: float) -> None:
-        """The failed C call (or the solver's message) as the FMU's CoSimulationError."""
+        """The failed C call (or the solver's message, with the last refusal of the segment's
+        evaluations if there was one) as the FMU's CoSimulationError."""
         failure = self._system.failure
-        if message is not None:
+        if message is not None and failure.status == 0:
             instance = self.instances[0]
             raise CoSimulationError(", ".join(i.name for i in self.instances), "the monolithic reference", t, 3,
-                                    [message] + list(instance.log)[-5:])
+                                    [message, *self.solver_log] + list(instance.log)[-5:])
         function = FUNCTIONS[failure.function]
         if function in ("fmi2GetReal", "fmi2SetReal"):
             link = self._inner[failure.link]
             instance = link.source if function == "fmi2GetReal" else link.target
         else:
             instance = self.instances[failure.stage]
+        if message is not None:
+            instance.log.append(f"[master] then {message}")
+        if failure.status == NOT_FINITE:
+            if function == "fmi2GetReal":
+                reference, what = link.source_refs[failure.index], ""
+            elif function == "fmi2GetDerivatives":
+                reference, what = self._refs[failure.stage][0][failure.index], "the derivative of "
+            else:  # a directional derivative: of one of the stage's derivatives or outputs
+                reference, what = None, f"a directional derivative (value {failure.index} of the call)"
+            instance.not_finite(function, reference, failure.value, failure.time, what)
         raise CoSimulationError(instance.name, function, failure.time, failure.status, list(instance.log))
