@@ -193,7 +193,8 @@ def _sweep(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     print(f"{sweep.name}: {len(points)} points, {total} runs stored ({failed} failed), "
           f"{time.perf_counter() - started:.1f} s")
     for row in failures[:3]:
-        settings = ", ".join(f"{name}={value:g}" for name, value in row["parameters"].items())
+        settings = ", ".join(f"{p.name}={row['parameters'][p.name]:g}" for p in sweep.parameters
+                             if p.name in row["parameters"])  # the swept ones
         print(f"  failed: point {row['design_index']} ({settings}): {row['reason'].splitlines()[0]}")
     if len(failures) > 3:
         print(f"  ... and {len(failures) - 3} more failed (the reason column of runs.csv)")

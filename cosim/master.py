@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from .coupling import StepLoop
 from .fmi2 import InstantiationError, Model, Slave
 from .planning import Plan
+from .results import interrupts_held
 from .system import Component, System
 from .trajectory import PLAN_FILE, write_plan
 
@@ -240,12 +241,14 @@ class RunResult:
     integrator: dict[str, float] = dataclasses.field(default_factory=dict)  # the monolithic solver's counts
 
 
-def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str, dict[str, float]]:
+def resolve_parameters(system: System, parameters: dict[str, float], check_values: bool = True
+                       ) -> dict[str, dict[str, float]]:
     """Per component, its parameter values: a system parameter's on each of its bindings, an
     'instance.parameter' on its own. Refused: names no FMU has (with the near matches), a bound
     parameter set directly (the message names its system parameter), the initial pose (the
     plan's), a value that is not finite, outside the range the FMU declares (min, max) or not
-    whole for an Integer (which the FMU would refuse at fmi2SetReal, or truncate)."""
+    whole for an Integer (which the FMU would refuse at fmi2SetReal, or truncate); check_values
+    False: the names alone (for callers that check ranges of their own, cosim.sweep_file)."""
     names = {c.name: c.variables for c in system.components}
     bound, pose = system.bound(), set(system.initial_pose)
     resolved: dict[str, dict[str, float]] = {name: {} for name in names}
@@ -253,7 +256,8 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
         shared = system.parameter(key)
         if shared is not None:
             for component, variable in shared.bindings:
-                resolved[component][variable] = _checked(key, component, variable, names[component][variable], value)
+                resolved[component][variable] = (_checked(key, component, variable, names[component][variable], value)
+                                                  if check_values else float(value))
             continue
         name, _, variable = key.partition(".")
         if name not in names:
@@ -273,7 +277,8 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
                                 f"{', '.join(f'{c}.{v}' for c, v in shared.bindings)}")
         if (name, variable) in pose:
             raise _refused(key, "the plan's first pose: change the scenario's plan instead")
-        resolved[name][variable] = _checked(key, name, variable, known[variable], value)
+        resolved[name][variable] = (_checked(key, name, variable, known[variable], value) if check_values
+                                    else float(value))
     return resolved
 
 
@@ -335,9 +340,12 @@ class CoSimulation:
         self.sample_multiple = self._sample_multiple()
         # without unpacked FMUs given: unpacked for this simulation alone, removed by free() (or
         # when it is collected)
-        self._unpacked = tempfile.TemporaryDirectory(prefix="cosim_") if unpacked is None else None
+        self._unpacked: tempfile.TemporaryDirectory | None = None
         self.instances: dict[str, Instance] = {}
         try:
+            if unpacked is None:
+                with interrupts_held():  # a Ctrl-C while it is made comes once free() can remove it
+                    self._unpacked = tempfile.TemporaryDirectory(prefix="cosim_")
             for c in system.components:
                 self.instances[c.name] = Instance(c, self._directory(c, unpacked),
                                                   self.model_exchange and c.name in system.coupled)

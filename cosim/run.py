@@ -53,7 +53,7 @@ def parse_assignments(assignments: list[str]) -> dict[str, float]:
 def checked_parameters(scenario: Scenario, system: System, assignments: list[str]) -> dict[str, float]:
     """The scenario's [parameters] under the --set ones, each checked against the FMUs before
     anything runs (cosim.master.resolve_parameters): a bad scenario entry is named by its file
-    and key, a bad --set as given."""
+    and key, a bad --set by its name."""
     try:
         resolve_parameters(system, scenario.parameters)
     except ParameterError as error:
@@ -61,10 +61,7 @@ def checked_parameters(scenario: Scenario, system: System, assignments: list[str
             raise
         raise InputError(scenario.path, f'parameters."{error.key}"', error.reason) from None
     given = parse_assignments(assignments)
-    try:
-        resolve_parameters(system, given)
-    except ParameterError as error:
-        raise ParameterError(f"--set {error}", error.key, error.reason) from None
+    resolve_parameters(system, given)  # its message as a sweep stores it (cosim.engine.failure_text)
     return {**scenario.parameters, **given}
 
 

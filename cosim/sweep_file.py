@@ -326,7 +326,7 @@ def _declared(path: Path, key: str, name: str, system: System, base: dict[str, f
     """Integer or not, the unit, the nominal value and the declared range [min, max] (for a system
     parameter, the intersection of its bindings'); an unknown name fails with its near matches."""
     try:
-        resolve_parameters(system, {name: 0.0})
+        resolve_parameters(system, {name: 0.0}, check_values=False)  # the name; the range is checked below
     except ParameterError as error:
         text = str(error)
         if "did you mean" not in text:

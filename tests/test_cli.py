@@ -120,13 +120,13 @@ BAD_RUNS = {
                                       '{scenario}: parameters."controller.boom.ap": nan the parameter\'s unit is not '
                                       "finite"),
     "integer parameter not whole": (LEVELING, ["--set", "boom.count=1.5"],
-                                    "--set boom.count: 1.5: hydraulics.boom.count is an Integer"),
+                                    "boom.count: 1.5: hydraulics.boom.count is an Integer"),
     "--set out of range": (LEVELING, ["--set", "controller.sample_time=-0.005"],
-                           "--set controller.sample_time: -0.005 is outside the range controller.sample_time "
+                           "controller.sample_time: -0.005 is outside the range controller.sample_time "
                            "declares, [0, "),
-    "--set not finite": (LEVELING, ["--set", "controller.boom.ap=inf"], "--set controller.boom.ap: inf is not finite"),
+    "--set not finite": (LEVELING, ["--set", "controller.boom.ap=inf"], "controller.boom.ap: inf is not finite"),
     "--set unknown": (LEVELING, ["--set", "mechanics.soil.cohesin=1"],
-                      "--set mechanics.soil.cohesin: mechanics has no parameter 'soil.cohesin'; did you mean "
+                      "mechanics.soil.cohesin: mechanics has no parameter 'soil.cohesin'; did you mean "
                       "mechanics.soil.cohesion"),
 }
 
@@ -166,7 +166,8 @@ def test_missing_or_unreadable_fmu_is_one_line_error(tmp_path: Path, monkeypatch
     (tmp_path / "text.fmu").write_text("not an FMU\n")
     scenario = tmp_path / "leveling.toml"
     scenario.write_text(LEVELING)
-    for fmu, words in ((tmp_path / "missing.fmu", "is missing"), (tmp_path / "text.fmu", "is not an FMU that can be read"),
+    for fmu, words in ((tmp_path / "missing.fmu", "is missing"),
+                       (tmp_path / "text.fmu", "is not an FMU that can be read"),
                        (truncated, "is not an FMU that can be read: BadZipFile")):
         system = system_with(tmp_path, fmu)
         monkeypatch.setattr(run_module, "load_system", lambda: load_system(system))

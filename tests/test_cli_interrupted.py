@@ -112,9 +112,8 @@ def test_a_stopped_run_leaves_the_previous_results(complete_run, tmp_path, momen
     else:
         assert not out.exists()
     if number == signal.SIGINT:
-        assert process.returncode == 130
-        assert stderr.strip() == "excavator: interrupted", stderr
-        assert hidden(out) == [] and list(scratch.iterdir()) == []
+        assert (process.returncode, stderr.strip()) == (130, "excavator: interrupted"), stderr
+        assert hidden(out) == [] and list(scratch.iterdir()) == [], (hidden(out), list(scratch.iterdir()))
     else:
         assert process.returncode == -signal.SIGKILL
         left = hidden(out)
