@@ -123,7 +123,7 @@ BAD_RUNS = {
                                     "boom.count: 1.5: hydraulics.boom.count is an Integer"),
     "--set out of range": (LEVELING, ["--set", "controller.sample_time=-0.005"],
                            "controller.sample_time: -0.005 is outside the range controller.sample_time "
-                           "declares, [0, "),
+                           "declares, [0.0001, 0.1]"),
     "--set not finite": (LEVELING, ["--set", "controller.boom.ap=inf"], "controller.boom.ap: inf is not finite"),
     "--set unknown": (LEVELING, ["--set", "mechanics.soil.cohesin=1"],
                       "mechanics.soil.cohesin: mechanics has no parameter 'soil.cohesin'; did you mean "

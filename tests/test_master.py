@@ -364,9 +364,9 @@ def test_every_consumer_uses_its_system_parameter(system, one_second, name):
             start = plan.actuators[0][("swing", "boom", "arm", "tele", "bucket").index(cylinder)]
             end_of_range = start + 1e-3 if variable.endswith("Lmin") else \
                 start - 1e-3 - float(system.component("hydraulics").variables[f"{cylinder}.min_length"].start)
-            # refused by the cross-parameter checks, or already by the declared range (README of the mechanics, "Ranges")
-            with pytest.raises(CoSimulationError,
-                               match="initial pose|do not make a working machine|is outside \\[|outside its allowed range"):
+            # refused by the cross-parameter checks, or before the FMUs run by the declared range (README of the mechanics, "Ranges")
+            with pytest.raises((CoSimulationError, ParameterError),
+                               match="initial pose|do not make a working machine|is outside \\[|outside the range .* declares"):
                 CoSimulation(system, plan, Settings(), {**NO_SOIL, name: end_of_range}).free()
         else:
             assert not np.array_equal(changed[component], baseline[component]), f"{component}.{variable}"
@@ -385,6 +385,13 @@ def test_the_trajectory_plays_the_planned_references(system, short_leveling):
     assert np.ptp(result.columns["trajectory.boom.reference"]) > 0.01, "the plan moves the boom"
 
 
+# Every value in its declared range, yet the mechanics refuses its first step: 50 ms macro steps
+# (the controller sampling at each) need 5000 integrator steps of at most 1e-5 s, beyond its
+# budget of 3000 per fmi2DoStep (fmus/mechanics/README.md).
+BEYOND_THE_STEP_BUDGET = (Settings(macro_step=0.05, output_interval=0.05),
+                          {**NO_SOIL, "mechanics.solver.max_step": 1e-5, "controller.sample_time": 0.05})
+
+
 def test_freed_simulation_leaves_no_unpacked_fmus(system, short_leveling, tmp_path, monkeypatch):
     """Each simulation unpacks the FMUs for itself and removes them when freed, after a run and
     after a failed one alike: a sweep of thousands of runs leaves nothing behind."""
@@ -394,7 +401,7 @@ def test_freed_simulation_leaves_no_unpacked_fmus(system, short_leveling, tmp_pa
     assert len(unpacked) == 1 and {p.name for p in unpacked[0].iterdir()} == {"trajectory", "controller", "hydraulics",
                                                                              "mechanics"}
     simulation.free()
-    failing = CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "mechanics.solver.max_step": 1e-10})
+    failing = CoSimulation(system, short_leveling, *BEYOND_THE_STEP_BUDGET)
     try:
         with pytest.raises(CoSimulationError):
             failing.run()
@@ -413,9 +420,9 @@ def test_unknown_parameter_lists_near_matches(system, short_leveling):
 
 
 def test_fmu_failure_names_fmu_time_and_log(system, short_leveling):
-    """A parameter that makes the mechanics' integrator give up is reported with the FMU, the time
-    and the FMU's own log."""
-    simulation = CoSimulation(system, short_leveling, Settings(), {**NO_SOIL, "mechanics.solver.max_step": 1e-10})
+    """A macro step the mechanics' integrator cannot cover in its budget of steps is reported with
+    the FMU, the time and the FMU's own log."""
+    simulation = CoSimulation(system, short_leveling, *BEYOND_THE_STEP_BUDGET)
     try:
         with pytest.raises(CoSimulationError) as caught:
             simulation.run()
@@ -476,11 +483,15 @@ def test_excavator_run_bad_set_and_failure_write_nothing(tmp_path: Path):
     bad = excavator("run", str(scenario), "--out", str(out), "--set", "controller.boom.app=7")
     assert bad.returncode == 2
     assert len(bad.stderr.strip().splitlines()) == 1 and "did you mean controller.boom.ap" in bad.stderr
-    failed = excavator("run", str(scenario), "--out", str(out), "--set", "mechanics.solver.max_step=1e-10")
+    failing = tmp_path / "failing.toml"
+    failing.write_text(scenario.read_text().replace("macro_step_s = 0.001", "macro_step_s = 0.05")
+                       .replace("output_interval_s = 0.01", "output_interval_s = 0.05"))
+    failed = excavator("run", str(failing), "--out", str(out), "--set", "mechanics.solver.max_step=1e-5",
+                       "--set", "controller.sample_time=0.05")
     assert failed.returncode == 1
     assert "mechanics: fmi2DoStep returned" in failed.stderr and "integrator steps" in failed.stderr
     assert not out.exists()
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["short.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["failing.toml", "short.toml"]
 
 
 def test_controller_sample_time_follows_its_parameter(system, short_leveling):

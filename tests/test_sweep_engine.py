@@ -54,7 +54,8 @@ tip_mm = [7500.0, 0.0, -1000.0]
 time_s = 1.5
 tip_mm = [7350.0, 0.0, -1000.0]
 """
-FAILING = {"mechanics.solver.max_step": 1e-10}  # the mechanics refuses its first step
+# each value in its declared range, but the initial payload above the capacity: the mechanics refuses
+FAILING = {"mechanics.payload.capacity": 50.0, "mechanics.initial.payload": 100.0}
 UNKNOWN = {"controller.boom.apx": 5.0}
 
 
@@ -135,8 +136,8 @@ def test_failing_runs_are_stored_with_the_fmus_message(scenario, bundle, tmp_pat
                         *(f"--set={name}={value!r}" for name, value in points[index].items()))
         assert cli.returncode != 0
         assert cli.stderr.strip() == f"excavator: error: {stored[index]['reason']}".strip()
-    assert stored[1]["reason"].startswith("mechanics: fmi2DoStep returned discard")
-    assert "integrator steps" in stored[1]["reason"]  # the FMU's own log line
+    assert stored[1]["reason"].startswith("mechanics: fmi2GetReal returned error at t = 0 s")
+    assert "initial.payload = 100 kg is outside [0, 50] kg" in stored[1]["reason"]  # the FMU's own log line
     assert "controller.boom.apx" in stored[2]["reason"] and "controller.boom.ap" in stored[2]["reason"]
     assert stored[0]["reason"] is None and stored[0]["kpis"]["tip_error_mm.max_distance"] > 0
     header = (tmp_path / "sweep" / "runs.csv").read_text().splitlines()[0].split(",")
