@@ -10,6 +10,7 @@ JSON that `replay` (or `studies/fuzz_fmus.py --replay`) runs again.
 """
 from __future__ import annotations
 
+import faulthandler
 import json
 import math
 import os
@@ -107,6 +108,7 @@ def run_in_child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None],
 def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: LibraryFactory,
            path: Path) -> None:
     code = 0
+    faulthandler.disable()  # the parent's (pytest's): a crash here is a result, not a traceback to print
     try:
         fd = os.open(path, os.O_WRONLY | os.O_APPEND)
         executor = Executor(fmus, fd, library)
