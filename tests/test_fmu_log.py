@@ -47,6 +47,8 @@ def test_a_refusal_is_in_the_log_of_the_instance_that_refused_only():
 def test_the_master_reports_the_refusing_fmu_with_its_message():
     scenario = load_scenario(ROOT / "scenarios" / "leveling.toml")
     with pytest.raises(CoSimulationError) as raised:
-        CoSimulation(load_system(), plan_scenario(scenario), Settings(), {"boom.bore": -1.0})
+        # in its declared range, so the master passes it on, but thicker than the bore: the FMUs refuse it
+        CoSimulation(load_system(), plan_scenario(scenario), Settings(), {"boom.rod": 0.2})
     assert raised.value.component == "controller"  # the first FMU the master reads from
-    assert any(REFUSAL in line for line in raised.value.log), str(raised.value)
+    assert any("boom.rod = 0.2 m is outside its allowed range [0.02, 0.12) m: it must be smaller than boom.bore"
+               in line for line in raised.value.log), str(raised.value)
