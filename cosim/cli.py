@@ -8,6 +8,7 @@ import sys
 import time
 from pathlib import Path
 
+from .interrupted import Interrupted
 from .project import ROOT, build_dir
 
 INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
@@ -17,7 +18,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         return _main(argv)
     except KeyboardInterrupt as interrupt:
-        print(f"excavator: {str(interrupt) or 'interrupted'}", file=sys.stderr)
+        print(f"excavator: {interrupt if isinstance(interrupt, Interrupted) else 'interrupted'}", file=sys.stderr)
         return INTERRUPTED
 
 

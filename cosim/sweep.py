@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 from .engine import Bundle, RunRecord, make_bundle, run_key, run_one, worker_name
+from .interrupted import Interrupted
 from .sweep_store import DATABASE, SweepStore
 
 RUNS_CSV = "runs.csv"
@@ -102,7 +103,7 @@ def _run_on_dask(bundle: Bundle, todo: dict[str, tuple[int, dict[str, float]]], 
         total, failed = store.count()
         if show:
             sys.stderr.write("\n")  # below the progress line
-        raise KeyboardInterrupt(f"interrupted: {total} runs kept in {store.path} ({failed} failed); "
+        raise Interrupted(f"interrupted: {total} runs kept in {store.path} ({failed} failed); "
                                 "the same command runs the rest") from None
     finally:
         if client is not None:

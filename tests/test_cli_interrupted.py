@@ -16,7 +16,8 @@ from typing import Callable
 
 import pytest
 
-from cosim import results
+from cosim import cli, results
+from cosim.interrupted import Interrupted
 from cosim.project import ROOT
 from cosim.results import output_directory, read_csv, remove_stale
 
@@ -227,3 +228,19 @@ def test_ctrl_c_inside_cvode_is_a_keyboard_interrupt(monkeypatch):
     finally:
         simulation.free()
     assert 200 <= len(calls) < 300
+
+
+@pytest.mark.parametrize("interrupt, line", [
+    # what Python made of a Ctrl-C that hit zipfile's name decoding while the FMUs were unpacked
+    (KeyboardInterrupt("decoding with 'cp437' codec failed (KeyboardInterrupt: )"), "excavator: interrupted"),
+    (KeyboardInterrupt(), "excavator: interrupted"),
+    (Interrupted("interrupted: 3 runs kept in x.sqlite (0 failed); the same command runs the rest"),
+     "excavator: interrupted: 3 runs kept in x.sqlite (0 failed); the same command runs the rest"),
+])
+def test_ctrl_c_is_one_line_whatever_its_text(monkeypatch, capsys, interrupt, line):
+    def interrupted(_argv):
+        raise interrupt
+
+    monkeypatch.setattr(cli, "_main", interrupted)
+    assert cli.main([]) == 130
+    assert capsys.readouterr().err == line + "\n"
