@@ -41,7 +41,7 @@ class Case:
 CASES = [
     Case("Controller", "step 1e6 s", 1e6),
     Case("Controller", "step 1e300 s", 1e300),
-    Case("Controller", "sample_time 1e-4 s, step 10 s (1e5 samples)", 10.0, {"sample_time": 1e-4}),
+    Case("Controller", "sample_time 1e-4 s, step 1 s (1e4 samples)", 1.0, {"sample_time": 1e-4}),
     Case("Controller", "sample_time 1e-4 s, step 1e6 s", 1e6, {"sample_time": 1e-4}),
     Case("Hydraulics", "step 1e6 s, valves open", 1e6, inputs={"boom.command": 1.0, "arm.command": -1.0}),
     Case("Hydraulics", "step 1e300 s", 1e300),

@@ -1,7 +1,7 @@
 """Bounded calls and exact time comparisons (issue 16, item 2).
 
 No FMI call may work without bound whatever its arguments: fmi2DoStep refuses (fmi2Discard, back at
-the step's start, with the reason) a step holding more than 100000 time events (fmu_fmi2.c) or
+the step's start, with the reason) a step holding more than 10000 time events (fmu_fmi2.c) or
 needing more integrator steps than the model's budget (Mechanics 3000, Hydraulics 5000); the
 Controller's sample time has physical bounds. These tests assert the refusals and the work counts;
 bench/bounded_calls.py measures how long the calls take.
@@ -20,7 +20,7 @@ from fmpy.fmi2 import fmi2LastSuccessfulTime
 
 from fmu_helpers import Instance, fails
 
-MAX_TIME_EVENTS = 100000
+MAX_TIME_EVENTS = 10000
 MECHANICS_MAX_STEPS = 3000
 HYDRAULICS_MAX_STEPS = 5000
 
@@ -38,22 +38,22 @@ def test_controller_refuses_a_step_with_too_many_samples_and_stays_at_its_start(
     inst.start(boom_reference=2.6, boom_length=2.5)
     before = inst.get("boom.command")
     reason = discarded(inst, 0.0, h)
-    assert f"more than {MAX_TIME_EVENTS} time events (the next at 500.005 s): take shorter steps" in reason
+    assert f"more than {MAX_TIME_EVENTS} time events (the next at 50.005000000000003 s): take shorter steps" in reason
     assert inst.get("boom.command") == before
     inst.free()
 
 
 def test_the_event_budget_is_exactly_the_stated_one():
-    """FmuFrameworkTest with an event every ms: a step holding 99999 events passes, one holding
-    100001 is refused; nothing else in the model limits the step."""
-    for end, expected in ((99.9995, 99999), (100.0015, 100001)):
+    """FmuFrameworkTest with an event every ms: a step holding 9999 events passes, one holding
+    10001 is refused; nothing else in the model limits the step."""
+    for end, expected in ((9.9995, 9999), (10.0015, 10001)):
         inst = Instance("FmuFrameworkTest")
         inst.start(period=1e-3, jump=0.0, x_limit=1e300, u=1.0)
         if expected <= MAX_TIME_EVENTS:
             inst.fmu.doStep(0.0, end)
             assert inst.get("y") == [pytest.approx(1.0 - math.exp(-end / 0.5), abs=1e-12)]
         else:
-            assert f"more than {MAX_TIME_EVENTS} time events (the next at 100.001" in discarded(inst, 0.0, end)
+            assert f"more than {MAX_TIME_EVENTS} time events (the next at 10.000999999999999 s)" in discarded(inst, 0.0, end)
             assert inst.get("y") == [0.0]
         inst.free()
 

@@ -68,10 +68,11 @@ static double time_tolerance(double t)
 
 /* Work bound of one fmi2DoStep: it refuses (fmi2Discard) a step with more time events than this
  * instead of running for minutes (the Controller's 1e6 s step at Ts = 5 ms has 2e8 samples). At
- * 0.34 us per Controller sample (up to 1.2 us under load) this is 34 ms of work, at most 0.12 s
- * (bench/bounded_calls.py), and it is 10 s of simulated time at the Controller's smallest sample
- * time. */
-#define MAX_TIME_EVENTS_PER_STEP 100000L
+ * 0.34 us per Controller sample (up to 1.2 us under load) this is 3.4 ms of work
+ * (bench/bounded_calls.py); with debug logging on, each event is also a logged message (5 us
+ * through FMPy's logger proxy here: 0.05 s; the fuzz test once saw 1e5 logged events exceed 1 s of
+ * CPU). It is 1 s of simulated time at the Controller's smallest sample time, 50 s at its default. */
+#define MAX_TIME_EVENTS_PER_STEP 10000L
 
 /* Phases of the FMI 2.0 state machine, as bits so that a function's allowed phases are a mask. */
 enum {

@@ -35,7 +35,7 @@
  *     fmi2SetContinuousStates, fmi2SetTime, fmi2SetupExperiment, fmi2DoStep, the seeds of
  *     fmi2GetDirectionalDerivative);
  *   - bounded work: fmi2DoStep refuses (fmi2Discard, back at the step's start) a step holding more
- *     than 100000 time events; advance() must bound its own work (an integrator's step budget, so
+ *     than 10000 time events; advance() must bound its own work (an integrator's step budget, so
  *     that one call ends well within 1 s) and fail with why[] when the budget is spent;
  *   - time: two instants within max(1e-9 s, 8 DBL_EPSILON |t|) are one (a few ulps at large t),
  *     so a time event t_0 + k*period computed from an integer count and a communication point
