@@ -241,44 +241,45 @@ class RunResult:
     integrator: dict[str, float] = dataclasses.field(default_factory=dict)  # the monolithic solver's counts
 
 
-def resolve_parameters(system: System, parameters: dict[str, float], check_values: bool = True
-                       ) -> dict[str, dict[str, float]]:
-    """Per component, its parameter values: a system parameter's on each of its bindings, an
-    'instance.parameter' on its own. Refused: names no FMU has (with the near matches), a bound
-    parameter set directly (the message names its system parameter), the initial pose (the
-    plan's), a value that is not finite, outside the range the FMU declares (min, max) or not
-    whole for an Integer (which the FMU would refuse at fmi2SetReal, or truncate); check_values
-    False: the names alone (for callers that check ranges of their own, cosim.sweep_file)."""
+def parameter_bindings(system: System, key: str) -> tuple[tuple[str, str], ...]:
+    """The (instance, variable) pairs a parameter name sets: a system parameter's bindings, or an
+    'instance.parameter' alone. Refused: names no FMU has (with the near matches), a bound
+    parameter set directly (the message names its system parameter), the initial pose (the plan's)."""
+    shared = system.parameter(key)
+    if shared is not None:
+        return tuple(shared.bindings)
     names = {c.name: c.variables for c in system.components}
-    bound, pose = system.bound(), set(system.initial_pose)
-    resolved: dict[str, dict[str, float]] = {name: {} for name in names}
+    name, _, variable = key.partition(".")
+    if name not in names:
+        near = difflib.get_close_matches(name, names, n=3) or difflib.get_close_matches(
+            key, [p.name for p in system.parameters], n=3)
+        raise _refused(key, f"no instance {name!r} and no system parameter of that name"
+                       + (f"; did you mean {', '.join(near)}?" if near else f" (instances: {', '.join(names)})"))
+    known = names[name]
+    if variable not in known or known[variable].causality != "parameter":
+        candidates = [n for n, v in known.items() if v.causality == "parameter"]
+        near = difflib.get_close_matches(variable, candidates, n=3, cutoff=0.5)
+        hint = f"; did you mean {', '.join(f'{name}.{n}' for n in near)}?" if near else ""
+        raise _refused(key, f"{name} has no parameter {variable!r}{hint}")
+    bound = system.bound()
+    if (name, variable) in bound:
+        shared = system.parameter(bound[(name, variable)])
+        raise _refused(key, f"bound to the system parameter {shared.name}: set {shared.name}, which sets "
+                            f"{', '.join(f'{c}.{v}' for c, v in shared.bindings)}")
+    if (name, variable) in set(system.initial_pose):
+        raise _refused(key, "the plan's first pose: change the scenario's plan instead")
+    return ((name, variable),)
+
+
+def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str, dict[str, float]]:
+    """Per component, its parameter values (parameter_bindings: where each goes, and the names
+    refused). Refused besides: a value that is not finite, outside the range the FMU declares
+    (min, max) or not whole for an Integer (which the FMU would refuse at fmi2SetReal, or truncate)."""
+    resolved: dict[str, dict[str, float]] = {c.name: {} for c in system.components}
     for key, value in parameters.items():
-        shared = system.parameter(key)
-        if shared is not None:
-            for component, variable in shared.bindings:
-                resolved[component][variable] = (_checked(key, component, variable, names[component][variable], value)
-                                                  if check_values else float(value))
-            continue
-        name, _, variable = key.partition(".")
-        if name not in names:
-            near = difflib.get_close_matches(name, names, n=3) or difflib.get_close_matches(
-                key, [p.name for p in system.parameters], n=3)
-            raise _refused(key, f"no instance {name!r} and no system parameter of that name"
-                           + (f"; did you mean {', '.join(near)}?" if near else f" (instances: {', '.join(names)})"))
-        known = names[name]
-        if variable not in known or known[variable].causality != "parameter":
-            candidates = [n for n, v in known.items() if v.causality == "parameter"]
-            near = difflib.get_close_matches(variable, candidates, n=3, cutoff=0.5)
-            hint = f"; did you mean {', '.join(f'{name}.{n}' for n in near)}?" if near else ""
-            raise _refused(key, f"{name} has no parameter {variable!r}{hint}")
-        if (name, variable) in bound:
-            shared = system.parameter(bound[(name, variable)])
-            raise _refused(key, f"bound to the system parameter {shared.name}: set {shared.name}, which sets "
-                                f"{', '.join(f'{c}.{v}' for c, v in shared.bindings)}")
-        if (name, variable) in pose:
-            raise _refused(key, "the plan's first pose: change the scenario's plan instead")
-        resolved[name][variable] = (_checked(key, name, variable, known[variable], value) if check_values
-                                    else float(value))
+        for component, variable in parameter_bindings(system, key):
+            resolved[component][variable] = _checked(key, component, variable,
+                                                      system.component(component).variables[variable], value)
     return resolved
 
 

@@ -20,7 +20,7 @@ import numpy as np
 from .designs import KINDS, Axis, SobolLayout, grid, latin_hypercube, one_at_a_time, sobol
 from .engine import flatten_kpis
 from .machine import ACTUATORS
-from .master import ParameterError, resolve_parameters
+from .master import ParameterError, parameter_bindings
 from .project import ROOT
 from .scenario import SAFE_NAME, load_scenario
 from .schema import Checker, InputError, Number, NumberList, Table, TableList, Text, TextList
@@ -326,15 +326,13 @@ def _declared(path: Path, key: str, name: str, system: System, base: dict[str, f
     """Integer or not, the unit, the nominal value and the declared range [min, max] (for a system
     parameter, the intersection of its bindings'); an unknown name fails with its near matches."""
     try:
-        resolve_parameters(system, {name: 0.0}, check_values=False)  # the name; the range is checked below
+        bindings = parameter_bindings(system, name)
     except ParameterError as error:
         text = str(error)
         if "did you mean" not in text:
             near = difflib.get_close_matches(name, _settable(system), n=3, cutoff=0.6)
             text += f"; did you mean {', '.join(near)}?" if near else ""
         raise InputError(path, key, text) from None
-    shared = system.parameter(name)
-    bindings = shared.bindings if shared is not None else (tuple(name.split(".", 1)),)
     variables = [system.component(c).variables[v] for c, v in bindings]
     lo = max((float(v.min) for v in variables if v.min is not None), default=-math.inf)
     hi = min((float(v.max) for v in variables if v.max is not None), default=math.inf)
