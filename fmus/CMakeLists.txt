@@ -140,6 +140,7 @@ endfunction()
 add_fmu(NAME FmuFrameworkTest SOURCES common/fmu_framework_test.c OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/test_fmus)
 add_subdirectory(controller)
 add_subdirectory(trajectory)
+add_subdirectory(driver)
 
 
 # Each physical model builds in its own folder (after the framework above, whose functions it uses).
