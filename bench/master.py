@@ -1,11 +1,14 @@
-"""Co-simulation master: wall time per macro step of `cosim.master` against a plain loop over FMPy's
+"""Co-simulation master: wall time per macro step of `cosim.master` against its floor, the C driver
+(fmus/driver/driver.c: the same FMI calls with no Python), and against a plain loop over FMPy's
 high-level calls (getReal/setReal with Python lists) that does the same Gauss-Seidel exchange, and
-the share of the FMUs' own doStep in it, all measured in one run.
+the share of the FMUs' own doStep in it, all measured in one run: the three interleaved, each
+repeat running one after the other, the best of the repeats kept for each.
 
     .venv/bin/python bench/master.py [--scenario scenarios/leveling.toml] [--repeats 3]
 
-Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters; the master runs
-with the scenario's [run] settings (algorithm, extrapolation) at 1 ms, as `excavator run` does.
+Default scenario: the leveling (10 s at 1 ms macro steps) with its own parameters; the master and
+the driver run with the scenario's [run] settings (algorithm, extrapolation, interpolation) at 1 ms,
+as `excavator run` does.
 """
 from __future__ import annotations
 
@@ -15,6 +18,7 @@ import time
 
 from fmpy.fmi2 import FMU2Slave
 
+from cosim.driver import run_driver
 from cosim.master import CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
@@ -23,10 +27,25 @@ from cosim.scenario import load_scenario
 from cosim.system import load_system
 
 
+def at_1_ms(scenario):
+    return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, macro_step=1e-3))
+
+
 def master_run(scenario, plan, system) -> float:
     """`excavator run`'s co-simulation with the scenario's [run] settings, at 1 ms macro steps."""
-    at_1_ms = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, macro_step=1e-3))
-    return simulate(at_1_ms, plan, system, scenario.parameters).wall_time
+    return simulate(at_1_ms(scenario), plan, system, scenario.parameters).wall_time
+
+
+def driver_run(scenario, plan, system) -> float:
+    """The C driver on the same set-up: the wall time of its loop (the span of the master's)."""
+    run = at_1_ms(scenario).run
+    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance,
+                        run.interpolation)
+    simulation = CoSimulation(system, plan, settings, scenario.parameters)
+    try:
+        return run_driver(simulation).loop_s
+    finally:
+        simulation.free()
 
 
 def fmpy_view(instance) -> FMU2Slave:
@@ -86,19 +105,29 @@ def main() -> None:
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
     duration = plan.time[-1] - plan.time[0]
     extrapolation = scenario.run.extrapolation  # the scenario's own choice; the plain loop has none
-    master = min(master_run(scenario, plan, system) for _ in range(args.repeats))
-    plain, inside = min((plain_loop(system, plan, scenario.parameters) for _ in range(args.repeats)), key=lambda r: r[0])
+    masters, drivers, plains = [], [], []
+    for _ in range(args.repeats):
+        masters.append(master_run(scenario, plan, system))
+        drivers.append(driver_run(scenario, plan, system))
+        plains.append(plain_loop(system, plan, scenario.parameters))
+    master, driver = min(masters), min(drivers)
+    plain, inside = min(plains, key=lambda r: r[0])
     fmus = sum(inside.values())
-    print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats}")
-    print(f"  {'':<40}{'us/step':>10}{'ratio':>8}")
-    print(f"  {'plain FMPy loop (lists, one value each)':<40}{plain / steps * 1e6:>10.1f}{1.0:>8.2f}")
+    print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats} (interleaved)")
+    print(f"  {'':<44}{'us/step':>10}{'/ plain':>9}{'/ driver':>10}")
+    print(f"  {'plain FMPy loop (lists, one value each)':<44}{plain / steps * 1e6:>10.1f}{1.0:>9.3f}")
+    print(f"  {'C driver (the same FMI calls, no Python)':<44}{driver / steps * 1e6:>10.1f}{driver / plain:>9.3f}"
+          f"{1.0:>10.3f}")
     name = "cosim.master" + (f", {scenario.run.algorithm}" if scenario.run.algorithm != "gauss-seidel" else "") \
-        + (", linear extrapolation" if extrapolation else "")
-    print(f"  {name:<40}{master / steps * 1e6:>10.1f}{master / plain:>8.2f}")
+        + (", linear extrapolation" if extrapolation else "") \
+        + (f", interpolation {scenario.run.interpolation}" if scenario.run.interpolation != "none" else "")
+    print(f"  {name:<44}{master / steps * 1e6:>10.1f}{master / plain:>9.3f}{master / driver:>10.3f}")
     for name, seconds in inside.items():
-        print(f"  {'  doStep of ' + name:<40}{seconds / steps * 1e6:>10.1f}{seconds / plain:>8.2f}")
-    print(f"  master overhead beyond the FMUs' steps: {max(master - fmus, 0.0) / steps * 1e6:.1f} us/step "
-          f"({max(master - fmus, 0.0) / master:.0%} of its wall time); real-time factor {duration / master:.1f}")
+        print(f"  {'  doStep of ' + name + ' (in the plain loop)':<44}{seconds / steps * 1e6:>10.1f}"
+              f"{seconds / plain:>9.3f}")
+    print(f"  master beyond the C driver: {(master - driver) / steps * 1e6:.1f} us/step "
+          f"({(master - driver) / master:.0%} of its wall time); beyond the FMUs' steps in the plain loop: "
+          f"{max(master - fmus, 0.0) / steps * 1e6:.1f} us/step; real-time factor {duration / master:.1f}")
 
 
 if __name__ == "__main__":
