@@ -1,6 +1,7 @@
-"""The master's coupled macro steps in C (fmus/common/coupling.h, build/lib/libexcavator_coupling.so):
-the exchanges and doSteps of the hydraulics and the mechanics between two controller samples in one
-call, instead of a dozen ctypes calls per macro step from Python."""
+"""The master's macro steps in C (fmus/common/coupling.h, build/lib/libexcavator_coupling.so): the
+records, the sampled FMUs' exchanges and steps, and the exchanges and doSteps of the coupled FMUs
+(the hydraulics and the mechanics) over a stretch of macro steps in one call, instead of a dozen
+ctypes calls per macro step from Python."""
 from __future__ import annotations
 
 import ctypes
@@ -33,7 +34,16 @@ NOT_FINITE = -1  # COUPLING_NOT_FINITE: a call gave a value that is not finite
 
 class _Failure(ctypes.Structure):
     _fields_ = [("step", ctypes.c_long), ("status", ctypes.c_int), ("function", ctypes.c_int),
-                ("stage", ctypes.c_int), ("link", ctypes.c_int), ("index", ctypes.c_int), ("value", ctypes.c_double)]
+                ("stage", ctypes.c_int), ("link", ctypes.c_int), ("index", ctypes.c_int), ("value", ctypes.c_double),
+                ("part", ctypes.c_int)]
+
+
+COUPLED, SAMPLED, RECORD = 0, 1, 2  # coupling_part
+
+
+class _Record(ctypes.Structure):
+    _fields_ = [("component", ctypes.c_void_p), ("get", ctypes.c_void_p), ("refs", ctypes.c_void_p),
+                ("count", ctypes.c_size_t), ("column", ctypes.c_size_t)]
 
 
 class _Run(ctypes.Structure):
@@ -42,7 +52,10 @@ class _Run(ctypes.Structure):
                 ("start_time", ctypes.c_double), ("macro_step", ctypes.c_double),
                 ("history", ctypes.c_void_p), ("width", ctypes.c_size_t), ("scratch", ctypes.c_void_p),
                 ("interpolate", ctypes.c_int), ("slopes", ctypes.c_void_p), ("orders", ctypes.c_void_p),
-                ("failure", _Failure)]
+                ("sampled", ctypes.c_void_p), ("sampled_count", ctypes.c_size_t), ("sampled_links", ctypes.c_void_p),
+                ("sampled_values", ctypes.c_void_p), ("sample_multiple", ctypes.c_long),
+                ("records", ctypes.c_void_p), ("record_count", ctypes.c_size_t), ("record_every", ctypes.c_long),
+                ("table", ctypes.c_void_p), ("table_width", ctypes.c_size_t), ("failure", _Failure)]
 
 
 class FMU(Protocol):
@@ -67,10 +80,13 @@ class Input(Protocol):
 @lru_cache(maxsize=1)
 def _library() -> ctypes.CDLL:
     library = ctypes.CDLL(str(shared_library("coupling")))
-    for function in (library.coupling_steps, library.coupling_read):
+    for function in (library.coupling_steps, library.coupling_run_steps, library.coupling_read,
+                     library.coupling_finish):
         function.restype = ctypes.c_int
     library.coupling_steps.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
+    library.coupling_run_steps.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
     library.coupling_read.argtypes = [ctypes.c_void_p, ctypes.c_long]
+    library.coupling_finish.argtypes = [ctypes.c_void_p, ctypes.c_long]
     return library
 
 
@@ -83,12 +99,18 @@ class StepLoop:
     through a row of the history (one row per macro step, `offset` of each link its first column).
     lagging(link): the link's values are older than its target's step, so extrapolation applies.
     slopes (None: no interpolation): shaped like the history, the rates given to the ramped links
-    (ramped(link): its source is a stepped FMU), as coupling.h describes."""
+    (ramped(link): its source is a stepped FMU), as coupling.h describes. For run_steps and finish:
+    the sampled FMUs with their input links, stepped every sample_multiple macro steps, and the
+    records, each an FMU and the value references of its outputs, into a row of the table (C-
+    contiguous float64, the records side by side) every record_every macro steps."""
 
     def __init__(self, stages: Sequence[tuple[FMU, Sequence[Input]]], lagging: Callable[[Input], bool],
                  jacobi: bool, extrapolate: bool, weights: NDArray[np.float64], start_time: float,
                  macro_step: float, history: NDArray[np.float64], slopes: NDArray[np.float64] | None = None,
-                 ramped: Callable[[Input], bool] = lambda link: False):
+                 ramped: Callable[[Input], bool] = lambda link: False,
+                 sampled: Sequence[tuple[FMU, Sequence[Input]]] = (), sample_multiple: int = 1,
+                 records: Sequence[tuple[FMU, ctypes.Array]] = (), table: NDArray[np.float64] | None = None,
+                 record_every: int = 1):
         for array in (history, slopes if slopes is not None else history):
             if not (array.flags.c_contiguous and array.dtype == np.float64 and array.shape == history.shape):
                 raise ValueError("the history and the slopes must be C-contiguous float64 arrays of one shape")
@@ -119,13 +141,58 @@ class StepLoop:
                          history.ctypes.data, history.shape[1], self._scratch.ctypes.data,
                          int(slopes is not None), slopes.ctypes.data if slopes is not None else None,
                          ctypes.addressof(self._orders))
+        self._sampled_fmus = [fmu for fmu, _ in sampled]
+        self._sampled_inputs = [link for _, links in sampled for link in links]
+        self._sampled_values = np.zeros(max(1, sum(len(link.source_refs) for link in self._sampled_inputs)))
+        self._sampled_links = (_Link * max(1, len(self._sampled_inputs)))()
+        self._sampled = (_Stage * max(1, len(sampled)))()
+        index = column = 0
+        for s, (fmu, links) in enumerate(sampled):
+            self._sampled[s] = _Stage(fmu.component, _address(fmu.dll, "fmi2DoStep"), index, len(links))
+            for link in links:
+                self._sampled_links[index] = _Link(link.source.component, _address(link.source.dll, "fmi2GetReal"),
+                                                   ctypes.addressof(link.source_refs), link.target.component,
+                                                   _address(link.target.dll, "fmi2SetReal"),
+                                                   ctypes.addressof(link.target_refs), len(link.source_refs), column,
+                                                   0, None, None, 0)
+                index += 1
+                column += len(link.source_refs)
+        self._records = list(records)
+        self._record_structs = (_Record * max(1, len(records)))()
+        column = 0
+        for r, (fmu, refs) in enumerate(records):
+            self._record_structs[r] = _Record(fmu.component, _address(fmu.dll, "fmi2GetReal"), ctypes.addressof(refs),
+                                              len(refs), column)
+            column += len(refs)
+        if records and (table is None or not (table.flags.c_contiguous and table.dtype == np.float64
+                                              and table.ndim == 2 and table.shape[1] == column)):
+            raise ValueError("the table must be a C-contiguous float64 array of a column per recorded value")
+        self._table = table  # written by the C side: kept alive with the loop
+        self._run.sampled, self._run.sampled_count = ctypes.addressof(self._sampled), len(sampled)
+        self._run.sampled_links = ctypes.addressof(self._sampled_links)
+        self._run.sampled_values, self._run.sample_multiple = self._sampled_values.ctypes.data, sample_multiple
+        self._run.records, self._run.record_count = ctypes.addressof(self._record_structs), len(records)
+        self._run.record_every = record_every
+        self._run.table = table.ctypes.data if table is not None else None
+        self._run.table_width = column
         self._run_address = ctypes.addressof(self._run)
         library = _library()
         self._steps, self._read = library.coupling_steps, library.coupling_read
+        self._run_steps, self._finish = library.coupling_run_steps, library.coupling_finish
 
     def steps(self, first: int, last: int) -> None:
         """Macro steps first .. last - 1; a refused call raises through its FMU's check()."""
         if self._steps(self._run_address, first, last):
+            self._raise()
+
+    def run_steps(self, first: int, last: int) -> None:
+        """Macro steps first .. last - 1 with the records and the sampled FMUs (coupling.h)."""
+        if self._run_steps(self._run_address, first, last):
+            self._raise()
+
+    def finish(self, k: int) -> None:
+        """The run's end at step k: its record when k is a record instant, and read(k)."""
+        if self._finish(self._run_address, k):
             self._raise()
 
     def read(self, k: int) -> None:
@@ -136,14 +203,18 @@ class StepLoop:
     def _raise(self) -> None:
         failure = self._run.failure
         function = FUNCTIONS[failure.function]
-        if function == "fmi2DoStep":
-            fmu = self._stage_fmus[failure.stage]
+        stage_fmus, inputs = (self._sampled_fmus, self._sampled_inputs) if failure.part == SAMPLED \
+            else (self._stage_fmus, self._inputs)
+        if failure.part == RECORD:
+            fmu, refs = self._records[failure.link]
+        elif function == "fmi2DoStep":
+            fmu = stage_fmus[failure.stage]
         else:
-            link = self._inputs[failure.link]
-            fmu = link.source if function.startswith("fmi2Get") else link.target
+            link = inputs[failure.link]
+            fmu, refs = link.source if function.startswith("fmi2Get") else link.target, link.source_refs
         time_s = self._run.start_time + failure.step * self._run.macro_step
         if failure.status == NOT_FINITE:
             what = "the derivative of " if function == "fmi2GetRealOutputDerivatives" else ""
-            fmu.not_finite(function, link.source_refs[failure.index], failure.value, time_s, what)
+            fmu.not_finite(function, refs[failure.index], failure.value, time_s, what)
         fmu.check(function, failure.status, time_s)
         raise AssertionError(f"the step loop reported status {failure.status} of {function}, which is no failure")

@@ -15,9 +15,10 @@ coupled components step every macro step, by Gauss-Seidel (default) or Jacobi. W
 from another coupled component are lines over the step instead of held values: for Gauss-Seidel the
 first to step gets the others' values and output derivatives at t (extrapolation), a later one the
 line from the values at t to those at t + h (continuous, piecewise linear); for Jacobi every one the
-extrapolation (fmus/common/coupling.h). Between sample
-instants and records the coupled components' exchanges and doSteps run in C (cosim.coupling), on
-buffers allocated once; the records go into a preallocated NumPy array at the output interval.
+extrapolation (fmus/common/coupling.h). The run's FMI calls (the records, the sampled and the
+coupled components' exchanges and steps) are made in C (cosim.coupling), a stretch of macro steps
+per call, on buffers allocated once: the records into a preallocated NumPy array at the output
+interval.
 """
 from __future__ import annotations
 
@@ -48,6 +49,7 @@ STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INTERPOLATIONS = ("none", "derivatives")
 EXTRAPOLATION_WEIGHTS = np.array([-0.5, 1.5])  # on the values at t - h and t: the value at t + h/2
+STRETCH = 1000  # macro steps per call into the C step loop: a Ctrl-C or a progress redraw waits for one (~0.05 s)
 
 
 class CoSimulationError(RuntimeError):
@@ -461,9 +463,9 @@ class CoSimulation:
         steps = int(round((t_end - t0) / h))
         every = max(1, int(round(settings.output_interval / h)))
         multiple = self.sample_multiple
-        sampled = [self.instances[name] for name in self.system.sampled]
-        sampled_inputs = [link for name in self.system.sampled for link in self._links[name]]
-        records = Records(self.instances, self.system.components, steps // every + 1)
+        outputs = {c.name: c.real_outputs() for c in self.system.components}
+        records = [(self.instances[name], self.instances[name].references(names)) for name, names in outputs.items()]
+        table = np.empty((steps // every + 1, sum(len(names) for names in outputs.values())))
         # every value given to a coupled component at every macro step: the coupling jumps and the
         # interface's energy follow from it after the run, at no cost per step
         coupled = [link for name in coupled_names for link in self._links[name]]
@@ -477,31 +479,24 @@ class CoSimulation:
         extrapolate = settings.extrapolation
         loop = StepLoop([(self.instances[name], self._links[name]) for name in coupled_names],
                         lambda link: self._lagging(link, jacobi), jacobi, extrapolate, EXTRAPOLATION_WEIGHTS,
-                        t0, h, history, slopes, self._ramped)
+                        t0, h, history, slopes, self._ramped,
+                        [(self.instances[name], self._links[name]) for name in self.system.sampled], multiple,
+                        records, table, every)
         started = time.perf_counter()
-        k = 0
-        while True:
-            t = t0 + k * h
-            if k % every == 0:
-                records.take(t)
-                if progress is not None:
-                    progress((t - t0) / max(t_end - t0, 1e-12))
-            if k == steps:
-                loop.read(k)  # the last values, for the interface's energy
-                break
-            if k % multiple == 0:
-                # every sampled component's inputs first, then their steps: each sees the others'
-                # outputs at t, and holds its own over [t, t + H)
-                for link in sampled_inputs:
-                    link.pull(t)
-                for instance in sampled:
-                    instance.step(t, multiple * h)
-            # the coupled components alone up to the next sample or record, in one call
-            following = min(steps, (k // multiple + 1) * multiple, (k // every + 1) * every)
-            loop.steps(k, following)
-            k = following
+        for k in range(0, steps, STRETCH):
+            if progress is not None:
+                progress(k / steps)
+            loop.run_steps(k, min(steps, k + STRETCH))
+        loop.finish(steps)  # the last record, and the last values for the interface's energy
+        if progress is not None:
+            progress(1.0)
         wall = time.perf_counter() - started
-        times, columns = records.result()
+        times = t0 + np.arange(0, steps + 1, every) * h
+        columns, offset = {}, 0
+        for name, names in outputs.items():
+            for i, variable in enumerate(names):
+                columns[f"{name}.{variable}"] = table[:, offset + i]
+            offset += len(names)
         jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
         names = [n for link in coupled for n in link.names]
         mismatch = self._interface_energy(history, slopes, names, jacobi, extrapolate, h) * h

@@ -11,6 +11,7 @@ static int fail(coupling_run *run, long k, int status, coupling_function functio
     run->failure.stage = (int)stage;
     run->failure.link = (int)link;
     run->failure.index = -1;
+    run->failure.part = COUPLING_COUPLED;
     return status;
 }
 
@@ -149,6 +150,38 @@ static int do_step(coupling_run *run, size_t s, long k, double t)
     return status > fmi2Warning ? fail(run, k, status, COUPLING_DO_STEP, s, 0) : 0;
 }
 
+/* The coupled FMUs' macro step k. */
+static int coupled_step(coupling_run *run, long k)
+{
+    double t = run->start_time + (double)k * run->macro_step;
+    double *row = run->history + (size_t)k * run->width;
+    int status = 0;
+    if (run->jacobi) {
+        /* every FMU from the others' outputs at t */
+        for (size_t s = 0; s < run->stage_count && !status; ++s) {
+            status = read_inputs(run, s, k, row);
+        }
+        for (size_t s = 0; s < run->stage_count && !status; ++s) {
+            status = write_inputs(run, s, k, row);
+            if (!status) {
+                status = do_step(run, s, k, t);
+            }
+        }
+    } else {
+        /* each FMU from the outputs of those before it at t + h, of those after it at t */
+        for (size_t s = 0; s < run->stage_count && !status; ++s) {
+            status = read_inputs(run, s, k, row);
+            if (!status) {
+                status = write_inputs(run, s, k, row);
+            }
+            if (!status) {
+                status = do_step(run, s, k, t);
+            }
+        }
+    }
+    return status;
+}
+
 int coupling_steps(coupling_run *run, long first, long last)
 {
     if (first == 0 && first < last && run->interpolate) {
@@ -158,37 +191,93 @@ int coupling_steps(coupling_run *run, long first, long last)
         }
     }
     for (long k = first; k < last; ++k) {
-        double t = run->start_time + (double)k * run->macro_step;
-        double *row = run->history + (size_t)k * run->width;
-        int status = 0;
-        if (run->jacobi) {
-            /* every FMU from the others' outputs at t */
-            for (size_t s = 0; s < run->stage_count && !status; ++s) {
-                status = read_inputs(run, s, k, row);
-            }
-            for (size_t s = 0; s < run->stage_count && !status; ++s) {
-                status = write_inputs(run, s, k, row);
-                if (!status) {
-                    status = do_step(run, s, k, t);
-                }
-            }
+        int status = coupled_step(run, k);
+        if (status) {
+            return status;
+        }
+    }
+    return 0;
+}
+
+/* Every record's outputs at step k into its row of the table. */
+static int take_records(coupling_run *run, long k)
+{
+    double *row = run->table + (size_t)(k / run->record_every) * run->table_width;
+    for (size_t r = 0; r < run->record_count; ++r) {
+        const coupling_record *record = &run->records[r];
+        int status = (int)record->get(record->component, record->refs, record->count, row + record->column);
+        if (status > fmi2Warning) {
+            status = fail(run, k, status, COUPLING_GET_REAL, 0, r);
         } else {
-            /* each FMU from the outputs of those before it at t + h, of those after it at t */
-            for (size_t s = 0; s < run->stage_count && !status; ++s) {
-                status = read_inputs(run, s, k, row);
-                if (!status) {
-                    status = write_inputs(run, s, k, row);
-                }
-                if (!status) {
-                    status = do_step(run, s, k, t);
-                }
+            status = check_finite(run, k, row + record->column, record->count, COUPLING_GET_REAL, 0, r);
+        }
+        if (status) {
+            run->failure.part = COUPLING_RECORD;
+            return status;
+        }
+    }
+    return 0;
+}
+
+/* The sampled FMUs at the sample instant k: each input link read and given in turn, then every
+ * sampled FMU's step over the sample period. */
+static int sample(coupling_run *run, long k)
+{
+    double t = run->start_time + (double)k * run->macro_step;
+    int status = 0;
+    for (size_t s = 0; s < run->sampled_count && !status; ++s) {
+        const coupling_stage *stage = &run->sampled[s];
+        for (size_t i = stage->first_link; i < stage->first_link + stage->link_count && !status; ++i) {
+            const coupling_link *link = &run->sampled_links[i];
+            double *values = run->sampled_values + link->column;
+            status = (int)link->get(link->source, link->source_refs, link->count, values);
+            if (status > fmi2Warning) {
+                status = fail(run, k, status, COUPLING_GET_REAL, s, i);
+                break;
             }
+            status = check_finite(run, k, values, link->count, COUPLING_GET_REAL, s, i);
+            if (status) {
+                break;
+            }
+            status = (int)link->set(link->target, link->target_refs, link->count, values);
+            status = status > fmi2Warning ? fail(run, k, status, COUPLING_SET_REAL, s, i) : 0;
+        }
+    }
+    for (size_t s = 0; s < run->sampled_count && !status; ++s) {
+        const coupling_stage *stage = &run->sampled[s];
+        status = (int)stage->do_step(stage->component, t, (double)run->sample_multiple * run->macro_step, fmi2True);
+        status = status > fmi2Warning ? fail(run, k, status, COUPLING_DO_STEP, s, 0) : 0;
+    }
+    if (status) {
+        run->failure.part = COUPLING_SAMPLED;
+    }
+    return status;
+}
+
+int coupling_run_steps(coupling_run *run, long first, long last)
+{
+    for (long k = first; k < last; ++k) {
+        int status = k % run->record_every == 0 ? take_records(run, k) : 0;
+        if (!status && k % run->sample_multiple == 0) {
+            status = sample(run, k);
+        }
+        if (!status && k == 0 && run->interpolate) {
+            status = read_start(run);
+        }
+        if (!status) {
+            status = coupled_step(run, k);
         }
         if (status) {
             return status;
         }
     }
     return 0;
+}
+
+int coupling_finish(coupling_run *run, long k)
+{
+    int status = k % run->record_every == 0 ? take_records(run, k) : 0;
+    return status ? status : coupling_read(run, k);
 }
 
 int coupling_read(coupling_run *run, long k)

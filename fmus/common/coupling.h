@@ -1,7 +1,13 @@
-/* The co-simulation master's step loop (cosim.master), in C: the coupled FMUs' exchanges and doSteps
- * over a run of macro steps, called once per controller sample instead of making every FMI call from
- * Python. It calls the FMUs through the function pointers the master resolved from their binaries and
- * keeps no state between calls: the master owns every buffer.
+/* The co-simulation master's step loop (cosim.master), in C: every FMI call of the run's macro steps
+ * (the records, the sampled FMUs' exchanges and steps, the coupled FMUs' exchanges and doSteps), a
+ * stretch of steps per call instead of making the calls from Python. It calls the FMUs through the
+ * function pointers the master resolved from their binaries and keeps no state between calls: the
+ * master owns every buffer.
+ *
+ * At each macro step k: when k is a multiple of record_every, every record's outputs into row
+ * k / record_every of the table; when k is a multiple of sample_multiple, every sampled FMU's inputs
+ * (all read before any of them steps), then each sampled FMU's step over the sample period; then
+ * the coupled FMUs' step, by Gauss-Seidel or Jacobi.
  *
  * Every value given to a coupled FMU is first written to the run's history (one row per macro step),
  * from which the master derives the coupling jumps and the interface's energy after the run.
@@ -51,6 +57,15 @@ typedef struct {
     size_t first_link, link_count;
 } coupling_stage;
 
+/* A record: an FMU's outputs into the table's row, from its column on. */
+typedef struct {
+    fmi2Component component;
+    fmi2GetRealTYPE *get;
+    const fmi2ValueReference *refs;
+    size_t count;
+    size_t column;
+} coupling_record;
+
 typedef enum {
     COUPLING_GET_REAL = 0,
     COUPLING_SET_REAL = 1,
@@ -62,15 +77,20 @@ typedef enum {
 /* What coupling_steps and coupling_read return for a value that is not finite. */
 #define COUPLING_NOT_FINITE (-1)
 
+/* Where a failed call was made. */
+typedef enum { COUPLING_COUPLED = 0, COUPLING_SAMPLED = 1, COUPLING_RECORD = 2 } coupling_part;
+
 /* The call that returned fmi2Discard or worse, or gave a value that is not finite. */
 typedef struct {
     long step; /* macro step index k; for a value that is not finite, the step at whose start it holds */
     int status;   /* the call's status, or COUPLING_NOT_FINITE */
     int function; /* coupling_function */
-    int stage;    /* the stage being stepped */
-    int link;     /* for the get and set functions, the link's index into links[] */
+    int stage;    /* the stage being stepped (of the part's stages) */
+    int link;     /* for the get and set functions, the link's index into the part's links (a record's
+                   * into records[]) */
     int index;    /* COUPLING_NOT_FINITE: the value's index among the link's, else -1 */
     double value; /* COUPLING_NOT_FINITE: the value */
+    int part;     /* coupling_part */
 } coupling_failure;
 
 typedef struct {
@@ -87,12 +107,29 @@ typedef struct {
     int interpolate; /* ramped links get their rates (the header); excludes extrapolate */
     double *slopes;  /* like history: the rates given at step k */
     const fmi2Integer *orders; /* width ones: first derivatives */
+    const coupling_stage *sampled; /* stepped over sample_multiple macro steps at their sample instants */
+    size_t sampled_count;
+    const coupling_link *sampled_links; /* their inputs, held in sampled_values from each link's column */
+    double *sampled_values;
+    long sample_multiple;
+    const coupling_record *records;
+    size_t record_count;
+    long record_every;
+    double *table;      /* a row of table_width values per record instant */
+    size_t table_width;
     coupling_failure failure;
 } coupling_run;
 
-/* Macro steps first .. last - 1. Returns 0, the failed call's status or COUPLING_NOT_FINITE (details
- * in run->failure). */
+/* The coupled FMUs' macro steps first .. last - 1, alone. Returns 0, the failed call's status or
+ * COUPLING_NOT_FINITE (details in run->failure). */
 COUPLING_API int coupling_steps(coupling_run *run, long first, long last);
+
+/* Macro steps first .. last - 1 of the whole run: records, sampled FMUs and coupled FMUs (above).
+ * Returns as coupling_steps. */
+COUPLING_API int coupling_run_steps(coupling_run *run, long first, long last);
+
+/* The run's end at step k: the record of k when it is a record instant, then coupling_read. */
+COUPLING_API int coupling_finish(coupling_run *run, long k);
 
 /* The sources' outputs at step k into row k of the history, given to no one (the run's last row).
  * Returns 0, the failed call's status or COUPLING_NOT_FINITE. */
