@@ -1,7 +1,8 @@
-"""The C driver (fmus/driver/driver.c, cosim.driver): the master's set-up and scheme without Python.
+"""The C driver (fmus/driver/driver.c, cosim.driver): the master's set-up and run without Python.
 Its records equal the master's to the last bit, for every scheme the step loop has: the driver
-makes the same FMI calls on the same values (the coupled FMUs through the same step loop, the
-plan's outputs replayed as recorded), so any difference is a call the two make differently."""
+makes the same FMI calls on the same values (the same step loop, coupling.h, the plan's outputs
+replayed as recorded), so any difference is a set-up, a link or a flag the two make differently.
+That the step loop does the scheme the master's docstrings state is test_master's plain-loop test."""
 from __future__ import annotations
 
 import dataclasses
@@ -51,7 +52,7 @@ def test_driver_records_equal_the_masters(dig_start, settings):
         simulation.free()
     assert master.time[0] == 10.0 and master.time[-1] == pytest.approx(11.5)
     assert np.max(master.columns["mechanics.soil.depth"]) > 0.02  # the bucket is in the soil
-    assert set(driver.columns) == {name for name in master.columns if not name.startswith(f"{system.plan}.")}
+    assert set(driver.columns) == set(master.columns)
     assert len(driver.columns) > 60 and driver.loop_s > 0.0
     different = [name for name, values in driver.columns.items() if not np.array_equal(values, master.columns[name])]
     assert not different
