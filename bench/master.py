@@ -22,28 +22,34 @@ from cosim.driver import run_driver
 from cosim.master import CoSimulation, Settings
 from cosim.planning import plan_scenario
 from cosim.project import ROOT
-from cosim.run import simulate
 from cosim.scenario import load_scenario
 from cosim.system import load_system
 
 
-def at_1_ms(scenario):
-    return dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, macro_step=1e-3))
+def settings_at_1_ms(scenario) -> Settings:
+    """The scenario's [run] settings (as `excavator run` takes them) at 1 ms macro steps."""
+    run = scenario.run
+    return Settings(1e-3, run.algorithm, run.output_interval, run.extrapolation, run.tolerance, run.interpolation)
 
 
-def master_run(scenario, plan, system) -> float:
-    """`excavator run`'s co-simulation with the scenario's [run] settings, at 1 ms macro steps."""
-    return simulate(at_1_ms(scenario), plan, system, scenario.parameters).wall_time
-
-
-def driver_run(scenario, plan, system) -> float:
-    """The C driver on the same set-up: the wall time of its loop (the span of the master's)."""
-    run = at_1_ms(scenario).run
-    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance,
-                        run.interpolation)
-    simulation = CoSimulation(system, plan, settings, scenario.parameters)
+def master_run(scenario, plan, system) -> tuple[float, float]:
+    """`excavator run`'s co-simulation: (the wall time of its loop, as it reports it; the process's
+    CPU time in run(), which holds the loop and the post-processing of its history)."""
+    simulation = CoSimulation(system, plan, settings_at_1_ms(scenario), scenario.parameters)
     try:
-        return run_driver(simulation).loop_s
+        started = time.process_time()
+        wall = simulation.run().wall_time
+        return wall, time.process_time() - started
+    finally:
+        simulation.free()
+
+
+def driver_run(scenario, plan, system) -> tuple[float, float]:
+    """The C driver on the same set-up: the wall and the CPU time of its loop (the span of the master's)."""
+    simulation = CoSimulation(system, plan, settings_at_1_ms(scenario), scenario.parameters)
+    try:
+        result = run_driver(simulation)
+        return result.loop_s, result.loop_cpu_s
     finally:
         simulation.free()
 
@@ -57,8 +63,9 @@ def fmpy_view(instance) -> FMU2Slave:
     return fmu
 
 
-def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
-    """The same exchange with FMPy's list-based calls; returns (wall, time inside each FMU's doStep)."""
+def plain_loop(system, plan, parameters) -> tuple[float, float, dict[str, float]]:
+    """The same exchange with FMPy's list-based calls; returns (wall, CPU time, wall time inside each
+    FMU's doStep)."""
     simulation = CoSimulation(system, plan, Settings(), parameters)  # same initialisation
     try:
         fmus = {name: fmpy_view(instance) for name, instance in simulation.instances.items()}
@@ -72,6 +79,7 @@ def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
         h, multiple = 1e-3, simulation.sample_multiple
         steps = int(round((plan.time[-1] - plan.time[0]) / h))
         inside = dict.fromkeys(fmus, 0.0)
+        cpu_started = time.process_time()
         started = time.perf_counter()
         for k in range(steps):
             t = k * h
@@ -89,7 +97,7 @@ def plain_loop(system, plan, parameters) -> tuple[float, dict[str, float]]:
                 begin = time.perf_counter()
                 fmus[name].doStep(t, h)
                 inside[name] += time.perf_counter() - begin
-        return time.perf_counter() - started, inside
+        return time.perf_counter() - started, time.process_time() - cpu_started, inside
     finally:
         simulation.free()
 
@@ -105,28 +113,39 @@ def main() -> None:
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
     duration = plan.time[-1] - plan.time[0]
     extrapolation = scenario.run.extrapolation  # the scenario's own choice; the plain loop has none
-    masters, drivers, plains = [], [], []
+    runs: dict[str, list[tuple[float, float]]] = {"plain": [], "driver": [], "master": []}
+    inside_runs = []
     for _ in range(args.repeats):
-        masters.append(master_run(scenario, plan, system))
-        drivers.append(driver_run(scenario, plan, system))
-        plains.append(plain_loop(system, plan, scenario.parameters))
-    master, driver = min(masters), min(drivers)
-    plain, inside = min(plains, key=lambda r: r[0])
+        runs["master"].append(master_run(scenario, plan, system))
+        runs["driver"].append(driver_run(scenario, plan, system))
+        wall, cpu, inside = plain_loop(system, plan, scenario.parameters)
+        runs["plain"].append((wall, cpu))
+        inside_runs.append(inside)
+    best = {name: (min(w for w, _ in times), min(c for _, c in times)) for name, times in runs.items()}
+    inside = inside_runs[min(range(args.repeats), key=lambda i: runs["plain"][i][0])]
+    (plain, plain_cpu), (driver, driver_cpu), (master, master_cpu) = best["plain"], best["driver"], best["master"]
     fmus = sum(inside.values())
-    print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats} (interleaved)")
-    print(f"  {'':<44}{'us/step':>10}{'/ plain':>9}{'/ driver':>10}")
-    print(f"  {'plain FMPy loop (lists, one value each)':<44}{plain / steps * 1e6:>10.1f}{1.0:>9.3f}")
-    print(f"  {'C driver (the same FMI calls, no Python)':<44}{driver / steps * 1e6:>10.1f}{driver / plain:>9.3f}"
-          f"{1.0:>10.3f}")
+    print(f"{scenario.name}, {steps} macro steps of 1 ms, best of {args.repeats} (interleaved); "
+          "wall time, and CPU time (less changed by other jobs on the machine)")
+    print(f"  {'':<44}{'us/step':>9}{'/ plain':>9}{'/ driver':>10}{'CPU us':>10}{'/ plain':>9}{'/ driver':>10}")
+
+    def row(label: str, wall: float, cpu: float, of_driver: bool = True) -> None:
+        ratios = f"{wall / driver:>10.3f}" if of_driver else f"{'':>10}"
+        cpu_ratios = f"{cpu / driver_cpu:>10.3f}" if of_driver else f"{'':>10}"
+        print(f"  {label:<44}{wall / steps * 1e6:>9.1f}{wall / plain:>9.3f}{ratios}"
+              f"{cpu / steps * 1e6:>10.1f}{cpu / plain_cpu:>9.3f}{cpu_ratios}")
+
+    row("plain FMPy loop (lists, one value each)", plain, plain_cpu, of_driver=False)
+    row("C driver (the same FMI calls, no Python)", driver, driver_cpu)
     name = "cosim.master" + (f", {scenario.run.algorithm}" if scenario.run.algorithm != "gauss-seidel" else "") \
         + (", linear extrapolation" if extrapolation else "") \
         + (f", interpolation {scenario.run.interpolation}" if scenario.run.interpolation != "none" else "")
-    print(f"  {name:<44}{master / steps * 1e6:>10.1f}{master / plain:>9.3f}{master / driver:>10.3f}")
+    row(name, master, master_cpu)
     for name, seconds in inside.items():
-        print(f"  {'  doStep of ' + name + ' (in the plain loop)':<44}{seconds / steps * 1e6:>10.1f}"
+        print(f"  {'  doStep of ' + name + ' (in the plain loop)':<44}{seconds / steps * 1e6:>9.1f}"
               f"{seconds / plain:>9.3f}")
-    print(f"  master beyond the C driver: {(master - driver) / steps * 1e6:.1f} us/step "
-          f"({(master - driver) / master:.0%} of its wall time); beyond the FMUs' steps in the plain loop: "
+    print(f"  master beyond the C driver: {(master - driver) / steps * 1e6:.1f} us/step wall, "
+          f"{(master_cpu - driver_cpu) / steps * 1e6:.1f} us/step CPU; beyond the FMUs' steps in the plain loop: "
           f"{max(master - fmus, 0.0) / steps * 1e6:.1f} us/step; real-time factor {duration / master:.1f}")
 
 

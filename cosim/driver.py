@@ -28,6 +28,7 @@ def driver_program() -> Path:
 @dataclass
 class DriverResult:
     loop_s: float  # the run's loop, the span of cosim.master.RunResult.wall_time
+    loop_cpu_s: float  # the driver's CPU time in it
     columns: dict[str, NDArray[np.float64]]  # per `<instance>.<variable>`, at the record instants
 
 
@@ -149,7 +150,7 @@ def run_driver(simulation: CoSimulation) -> DriverResult:
         table = np.fromfile(Path(work) / "records", dtype=np.float64)
     names = [f"{c.name}.{v}" for c in system.components for v in c.real_outputs()]
     table = table.reshape(-1, len(names))
-    keyword, seconds = done.stdout.split()
+    keyword, wall, cpu = done.stdout.split()
     if keyword != "loop_s":
         raise RuntimeError(f"the C driver printed {done.stdout!r}")
-    return DriverResult(float(seconds), {name: table[:, j] for j, name in enumerate(names)})
+    return DriverResult(float(wall), float(cpu), {name: table[:, j] for j, name in enumerate(names)})

@@ -9,8 +9,9 @@
  *     excavator_driver <input file> <records file>
  *
  * The records file gets the table of records (a row per record instant, the records side by side)
- * as doubles; stdout one line, "loop_s <seconds>": the wall time of the run's loop, the span
- * cosim.master.run reports as wall_time (from the first macro step to the last record).
+ * as doubles; stdout one line, "loop_s <seconds> <CPU seconds>": the wall time of the run's loop,
+ * the span cosim.master.run reports as wall_time (from the first macro step to the last record),
+ * and the process's CPU time in it (which a loaded machine's other jobs change less).
  */
 #define _POSIX_C_SOURCE 200809L
 
@@ -471,21 +472,30 @@ static void read_links(FILE *input, driver *d)
 
 /* -- the run (cosim.master.CoSimulation.run) ----------------------------------------------------- */
 
-static double run(driver *d)
+static double seconds(const struct timespec *from, const struct timespec *to)
 {
-    struct timespec started, ended;
+    return (double)(to->tv_sec - from->tv_sec) + 1e-9 * (double)(to->tv_nsec - from->tv_nsec);
+}
+
+/* The run; its wall time, and its CPU time into cpu. */
+static double run(driver *d, double *cpu)
+{
+    struct timespec started, ended, cpu_started, cpu_ended;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu_started);
     clock_gettime(CLOCK_MONOTONIC, &started);
     int status = coupling_run_steps(&d->run, 0, d->steps);
     if (!status) {
         status = coupling_finish(&d->run, d->steps);
     }
     clock_gettime(CLOCK_MONOTONIC, &ended);
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu_ended);
+    *cpu = seconds(&cpu_started, &cpu_ended);
     if (status) {
         const coupling_failure *failure = &d->run.failure;
         die("the step loop: function %d of stage %d, link %d (part %d) gave status %d at step %ld",
             failure->function, failure->stage, failure->link, failure->part, failure->status, failure->step);
     }
-    return (double)(ended.tv_sec - started.tv_sec) + 1e-9 * (double)(ended.tv_nsec - started.tv_nsec);
+    return seconds(&started, &ended);
 }
 
 int main(int argc, char **argv)
@@ -506,13 +516,14 @@ int main(int argc, char **argv)
     read_links(input, &d);
     fclose(input);
 
-    double loop = run(&d);
+    double cpu;
+    double loop = run(&d, &cpu);
     size_t values = ((size_t)(d.steps / d.run.record_every) + 1) * d.run.table_width;
     FILE *output = fopen(argv[2], "wb");
     if (!output || fwrite(d.run.table, sizeof(double), values, output) != values || fclose(output) != 0) {
         die("cannot write %s", argv[2]);
     }
-    printf("loop_s %.9f\n", loop);
+    printf("loop_s %.9f %.9f\n", loop, cpu);
     for (size_t i = 0; i < d.fmu_count; ++i) {
         d.fmus[i].terminate(d.fmus[i].component);
         d.fmus[i].free_instance(d.fmus[i].component);
