@@ -33,13 +33,11 @@ def settings_at_1_ms(scenario) -> Settings:
 
 
 def master_run(scenario, plan, system) -> tuple[float, float]:
-    """`excavator run`'s co-simulation: (the wall time of its loop, as it reports it; the process's
-    CPU time in run(), which holds the loop and the post-processing of its history)."""
+    """`excavator run`'s co-simulation: the wall and the CPU time of its loop, as it reports them."""
     simulation = CoSimulation(system, plan, settings_at_1_ms(scenario), scenario.parameters)
     try:
-        started = time.process_time()
-        wall = simulation.run().wall_time
-        return wall, time.process_time() - started
+        result = simulation.run()
+        return result.wall_time, result.cpu_time
     finally:
         simulation.free()
 

@@ -80,12 +80,9 @@ class Input(Protocol):
 @lru_cache(maxsize=1)
 def _library() -> ctypes.CDLL:
     library = ctypes.CDLL(str(shared_library("coupling")))
-    for function in (library.coupling_steps, library.coupling_run_steps, library.coupling_read,
-                     library.coupling_finish):
+    for function in (library.coupling_run_steps, library.coupling_finish):
         function.restype = ctypes.c_int
-    library.coupling_steps.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
     library.coupling_run_steps.argtypes = [ctypes.c_void_p, ctypes.c_long, ctypes.c_long]
-    library.coupling_read.argtypes = [ctypes.c_void_p, ctypes.c_long]
     library.coupling_finish.argtypes = [ctypes.c_void_p, ctypes.c_long]
     return library
 
@@ -99,7 +96,7 @@ class StepLoop:
     through a row of the history (one row per macro step, `offset` of each link its first column).
     lagging(link): the link's values are older than its target's step, so extrapolation applies.
     slopes (None: no interpolation): shaped like the history, the rates given to the ramped links
-    (ramped(link): its source is a stepped FMU), as coupling.h describes. For run_steps and finish:
+    (ramped(link): its source is a stepped FMU), as coupling.h describes. Besides, for the run:
     the sampled FMUs with their input links, stepped every sample_multiple macro steps, and the
     records, each an FMU and the value references of its outputs, into a row of the table (C-
     contiguous float64, the records side by side) every record_every macro steps."""
@@ -177,27 +174,18 @@ class StepLoop:
         self._run.table_width = column
         self._run_address = ctypes.addressof(self._run)
         library = _library()
-        self._steps, self._read = library.coupling_steps, library.coupling_read
         self._run_steps, self._finish = library.coupling_run_steps, library.coupling_finish
 
-    def steps(self, first: int, last: int) -> None:
-        """Macro steps first .. last - 1; a refused call raises through its FMU's check()."""
-        if self._steps(self._run_address, first, last):
-            self._raise()
-
     def run_steps(self, first: int, last: int) -> None:
-        """Macro steps first .. last - 1 with the records and the sampled FMUs (coupling.h)."""
+        """Macro steps first .. last - 1 with the records and the sampled FMUs (coupling.h); a refused
+        call raises through its FMU's check()."""
         if self._run_steps(self._run_address, first, last):
             self._raise()
 
     def finish(self, k: int) -> None:
-        """The run's end at step k: its record when k is a record instant, and read(k)."""
+        """The run's end at step k: its record when k is a record instant, and the coupled inputs'
+        values at k into row k of the history, given to no one (the run's last row)."""
         if self._finish(self._run_address, k):
-            self._raise()
-
-    def read(self, k: int) -> None:
-        """The inputs' values at step k into row k, given to no one (the run's last row)."""
-        if self._read(self._run_address, k):
             self._raise()
 
     def _raise(self) -> None:

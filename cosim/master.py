@@ -241,6 +241,7 @@ class RunResult:
     settings: Settings
     parameters: dict[str, dict[str, float]]
     integrator: dict[str, float] = dataclasses.field(default_factory=dict)  # the monolithic solver's counts
+    cpu_time: float = 0.0  # s, the process's CPU time over wall_time's span (other jobs change it less)
 
 
 def parameter_bindings(system: System, key: str) -> tuple[tuple[str, str], ...]:
@@ -482,7 +483,7 @@ class CoSimulation:
                         t0, h, history, slopes, self._ramped,
                         [(self.instances[name], self._links[name]) for name in self.system.sampled], multiple,
                         records, table, every)
-        started = time.perf_counter()
+        cpu_started, started = time.process_time(), time.perf_counter()
         for k in range(0, steps, STRETCH):
             if progress is not None:
                 progress(k / steps)
@@ -490,7 +491,7 @@ class CoSimulation:
         loop.finish(steps)  # the last record, and the last values for the interface's energy
         if progress is not None:
             progress(1.0)
-        wall = time.perf_counter() - started
+        wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
         times = t0 + np.arange(0, steps + 1, every) * h
         columns, offset = {}, 0
         for name, names in outputs.items():
@@ -501,7 +502,7 @@ class CoSimulation:
         names = [n for link in coupled for n in link.names]
         mismatch = self._interface_energy(history, slopes, names, jacobi, extrapolate, h) * h
         return RunResult(times, columns, mismatch, dict(zip(names, jumps.tolist())), wall, settings,
-                         self.parameters)
+                         self.parameters, cpu_time=cpu)
 
     def _lagging(self, link: Link, jacobi: bool) -> bool:
         """Whether the link's values are older than its target's step, which is where extrapolation
