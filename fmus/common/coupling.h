@@ -74,7 +74,7 @@ typedef enum {
     COUPLING_SET_DERIVATIVES = 4
 } coupling_function;
 
-/* What coupling_steps and coupling_read return for a value that is not finite. */
+/* What the functions below return for a value that is not finite. */
 #define COUPLING_NOT_FINITE (-1)
 
 /* Where a failed call was made. */
