@@ -1,7 +1,8 @@
 """Co-simulation master: wall time per macro step of `cosim.master` against its floor, the C driver
-(fmus/driver/driver.c: the same FMI calls with no Python), and against a plain loop over FMPy's
+(fmus/driver/driver.c: the same FMI calls with no Python, the plan's FMU replayed from its
+recorded outputs, and beside it with the plan's FMU itself), and against a plain loop over FMPy's
 high-level calls (getReal/setReal with Python lists) that does the same Gauss-Seidel exchange, and
-the share of the FMUs' own doStep in it, all measured in one run: the three interleaved, each
+the share of the FMUs' own doStep in it, all measured in one run, interleaved: each
 repeat running one after the other, the best of the repeats kept for each.
 
     .venv/bin/python bench/master.py [--scenario scenarios/leveling.toml] [--repeats 3]
@@ -42,11 +43,12 @@ def master_run(scenario, plan, system) -> tuple[float, float]:
         simulation.free()
 
 
-def driver_run(scenario, plan, system) -> tuple[float, float]:
-    """The C driver on the same set-up: the wall and the CPU time of its loop (the span of the master's)."""
+def driver_run(scenario, plan, system, replay_plan: bool = True) -> tuple[float, float]:
+    """The C driver on the same set-up: the wall and the CPU time of its loop (the span of the
+    master's); the plan's FMU replayed from its recorded outputs, or run itself."""
     simulation = CoSimulation(system, plan, settings_at_1_ms(scenario), scenario.parameters)
     try:
-        result = run_driver(simulation)
+        result = run_driver(simulation, replay_plan)
         return result.loop_s, result.loop_cpu_s
     finally:
         simulation.free()
@@ -111,11 +113,12 @@ def main() -> None:
     steps = int(round((plan.time[-1] - plan.time[0]) / 1e-3))
     duration = plan.time[-1] - plan.time[0]
     extrapolation = scenario.run.extrapolation  # the scenario's own choice; the plain loop has none
-    runs: dict[str, list[tuple[float, float]]] = {"plain": [], "driver": [], "master": []}
+    runs: dict[str, list[tuple[float, float]]] = {"plain": [], "driver": [], "driver_fmu": [], "master": []}
     inside_runs = []
     for _ in range(args.repeats):
         runs["master"].append(master_run(scenario, plan, system))
         runs["driver"].append(driver_run(scenario, plan, system))
+        runs["driver_fmu"].append(driver_run(scenario, plan, system, replay_plan=False))
         wall, cpu, inside = plain_loop(system, plan, scenario.parameters)
         runs["plain"].append((wall, cpu))
         inside_runs.append(inside)
@@ -134,7 +137,8 @@ def main() -> None:
               f"{cpu / steps * 1e6:>10.1f}{cpu / plain_cpu:>9.3f}{cpu_ratios}")
 
     row("plain FMPy loop (lists, one value each)", plain, plain_cpu, of_driver=False)
-    row("C driver (the same FMI calls, no Python)", driver, driver_cpu)
+    row("C driver (the plan replayed, no Python)", driver, driver_cpu)
+    row("C driver with the plan's FMU (the same calls)", *best["driver_fmu"])
     name = "cosim.master" + (f", {scenario.run.algorithm}" if scenario.run.algorithm != "gauss-seidel" else "") \
         + (", linear extrapolation" if extrapolation else "") \
         + (f", interpolation {scenario.run.interpolation}" if scenario.run.interpolation != "none" else "")
@@ -142,8 +146,11 @@ def main() -> None:
     for name, seconds in inside.items():
         print(f"  {'  doStep of ' + name + ' (in the plain loop)':<44}{seconds / steps * 1e6:>9.1f}"
               f"{seconds / plain:>9.3f}")
+    fmu_wall, fmu_cpu = best["driver_fmu"]
     print(f"  master beyond the C driver: {(master - driver) / steps * 1e6:.1f} us/step wall, "
-          f"{(master_cpu - driver_cpu) / steps * 1e6:.1f} us/step CPU; beyond the FMUs' steps in the plain loop: "
+          f"{(master_cpu - driver_cpu) / steps * 1e6:.1f} us/step CPU; beyond the driver with the plan's FMU: "
+          f"{(master - fmu_wall) / steps * 1e6:.1f} / {(master_cpu - fmu_cpu) / steps * 1e6:.1f} us/step, master / it "
+          f"{master / fmu_wall:.3f} / {master_cpu / fmu_cpu:.3f}; beyond the FMUs' steps in the plain loop: "
           f"{max(master - fmus, 0.0) / steps * 1e6:.1f} us/step; real-time factor {duration / master:.1f}")
 
 

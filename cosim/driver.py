@@ -59,10 +59,13 @@ def recorded_plan(simulation: CoSimulation) -> tuple[list[str], NDArray[np.float
     return outputs, rows
 
 
-def driver_input(simulation: CoSimulation, rows: NDArray[np.float64]) -> str:
+def driver_input(simulation: CoSimulation, rows: NDArray[np.float64] | None) -> str:
     """The driver's input file (its format: read_set_up, read_stages and read_links in driver.c);
-    rows: recorded_plan's, whose column j the driver's player gives as value reference j."""
+    rows: recorded_plan's, whose column j the driver's player gives as value reference j, or None
+    for the plan's own FMU (its resources/plan.csv as the master wrote it)."""
     system, settings = simulation.system, simulation.settings
+    played = system.plan if rows is not None else None
+    rows = rows if rows is not None else np.empty((0, 0))
     names = [c.name for c in system.components]
     index = {name: i for i, name in enumerate(names)}
     column = {variable: j for j, variable in enumerate(system.component(system.plan).real_outputs())}
@@ -79,7 +82,7 @@ def driver_input(simulation: CoSimulation, rows: NDArray[np.float64]) -> str:
              f"instances {len(names)}"]
     for name in names:
         instance = simulation.instances[name]
-        if name == system.plan:
+        if name == played:
             lines.append(f"{name} recorded - -")
             continue
         identifier = instance.description.coSimulation.modelIdentifier
@@ -87,7 +90,7 @@ def driver_input(simulation: CoSimulation, rows: NDArray[np.float64]) -> str:
         lines.append(f"{name} {binary} {instance.description.guid} {(instance.unpacked / 'resources').resolve().as_uri()}")
     starts = []
     for name in names:  # as cosim.master.Instance.set_named: the Real values, then the Integer ones
-        if name == system.plan:  # the recording holds what its own were
+        if name == played:  # the recording holds what its own were
             continue
         values = {**simulation.initial_pose.get(name, {}), **simulation.parameters[name]}
         variables = simulation.instances[name].variables
@@ -99,7 +102,7 @@ def driver_input(simulation: CoSimulation, rows: NDArray[np.float64]) -> str:
     lines += [f"starts {len(starts)}", *starts]
 
     def refs(name: str, variables: list[str]) -> list[str]:
-        if name == system.plan:
+        if name == played:
             return [str(column[v]) for v in variables]
         return [str(simulation.instances[name].variables[v].valueReference) for v in variables]
 
@@ -136,11 +139,12 @@ def driver_input(simulation: CoSimulation, rows: NDArray[np.float64]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def run_driver(simulation: CoSimulation) -> DriverResult:
-    """The driver's run of what this simulation set up (which it leaves fit only for free())."""
+def run_driver(simulation: CoSimulation, replay_plan: bool = True) -> DriverResult:
+    """The driver's run of what this simulation set up (which it leaves fit only for free()): the
+    plan's FMU replaced by its recorded outputs, or with replay_plan False run itself, which makes
+    the driver's FMI calls the master's to the last one."""
     system = simulation.system
-    _, rows = recorded_plan(simulation)
-    text = driver_input(simulation, rows)
+    text = driver_input(simulation, recorded_plan(simulation)[1] if replay_plan else None)
     with tempfile.TemporaryDirectory(prefix="cosim_driver_") as work:
         (Path(work) / "input.txt").write_text(text)
         done = subprocess.run([str(driver_program()), str(Path(work) / "input.txt"), str(Path(work) / "records")],

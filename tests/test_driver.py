@@ -37,7 +37,8 @@ def dig_start():
                                       Settings(algorithm="jacobi", extrapolation=True),
                                       Settings(algorithm="jacobi", interpolation="derivatives")],
                          ids=["derivatives (the dig cycle's)", "held", "jacobi extrapolated", "jacobi derivatives"])
-def test_driver_records_equal_the_masters(dig_start, settings):
+@pytest.mark.parametrize("replay_plan", [True, False], ids=["plan replayed", "plan FMU"])
+def test_driver_records_equal_the_masters(dig_start, settings, replay_plan):
     scenario, plan = dig_start
     system = load_system()
     simulation = CoSimulation(system, plan, settings, scenario.parameters)
@@ -47,7 +48,7 @@ def test_driver_records_equal_the_masters(dig_start, settings):
         simulation.free()
     simulation = CoSimulation(system, plan, settings, scenario.parameters)
     try:
-        driver = run_driver(simulation)
+        driver = run_driver(simulation, replay_plan)
     finally:
         simulation.free()
     assert master.time[0] == 10.0 and master.time[-1] == pytest.approx(11.5)
