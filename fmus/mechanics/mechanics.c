@@ -35,6 +35,32 @@ enum {
     N_STATES
 };
 
+/* What the equations hold at one state whatever the inputs: the attachment's terms and the mass
+ * matrix's factor, the cylinders' motion and end stops, the soil at the tip, the payload's rate.
+ * The inputs (hydraulic forces, swing torque, chamber pressures) act through the seal friction
+ * and the generalised forces alone (equations()), so one configuration serves every input. */
+typedef struct {
+    mech_terms terms;
+    double factor[EXC_NQ][EXC_NQ];           /* Cholesky factor of terms.mass_matrix */
+    double cylinder_velocity[EXC_NACT];      /* [EXC_SWING] unused */
+    double stop[EXC_NACT], stop_power;       /* end stop forces; [EXC_SWING] unused */
+    double tip[4];
+    soil_cut soil;
+    double soil_power;
+    double soil_swing_torque;                /* the soil force's part across the plane, about the swing axis */
+    double soil_generalised[EXC_NQ];         /* its radial and vertical parts through the tip Jacobian */
+    double payload_rate;
+} configuration;
+
+/* The last configuration and the state it holds for (q, qd, payload), so that the evaluations at
+ * one state with new inputs (a step's start after the last step's end) and the outputs after a
+ * step (at its last stage's state) reuse it. Part of the FMU state: plain data. */
+typedef struct {
+    int valid;
+    double state[X_PAYLOAD + 1];
+    configuration at;
+} configuration_cache;
+
 typedef struct {
     /* parameters */
     mech_params body;
@@ -70,15 +96,16 @@ typedef struct {
     double kinetic, potential;
     double accepted_steps, rejected_steps, evaluations; /* the integrator's, since initialization */
     erk_work work;
+    configuration_cache cache;
 } mechanics;
 
 /* ---- the equations ----------------------------------------------------------------------------- */
 
-/* Solve M a = b for the symmetric positive definite 5 x 5 mass matrix (Cholesky). */
-static int solve_spd(double m[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double out[EXC_NQ])
+/* The Cholesky factor l of the symmetric positive definite 5 x 5 mass matrix, M = l l^T. */
+static int factor_spd(double m[EXC_NQ][EXC_NQ], double l[EXC_NQ][EXC_NQ])
 {
-    double l[EXC_NQ][EXC_NQ] = {{0}}, y[EXC_NQ];
     int i, j, k;
+    memset(l, 0, sizeof(double[EXC_NQ][EXC_NQ]));
     for (j = 0; j < EXC_NQ; j++) {
         double d = m[j][j];
         for (k = 0; k < j; k++) {
@@ -96,6 +123,14 @@ static int solve_spd(double m[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double ou
             l[i][j] = s / l[j][j];
         }
     }
+    return 0;
+}
+
+/* Solve l l^T a = b by forward and back substitution. */
+static void solve_factored(double l[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double out[EXC_NQ])
+{
+    double y[EXC_NQ];
+    int i, k;
     for (i = 0; i < EXC_NQ; i++) {
         double s = b[i];
         for (k = 0; k < i; k++) {
@@ -110,7 +145,99 @@ static int solve_spd(double m[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double ou
         }
         out[i] = s / l[i][i];
     }
+}
+
+/* Solve M a = b for the symmetric positive definite 5 x 5 mass matrix (Cholesky). */
+static int solve_spd(double m[EXC_NQ][EXC_NQ], const double b[EXC_NQ], double out[EXC_NQ])
+{
+    double l[EXC_NQ][EXC_NQ];
+    if (factor_spd(m, l)) {
+        return 1;
+    }
+    solve_factored(l, b, out);
     return 0;
+}
+
+static const int cylinder_joint[EXC_NACT] = {EXC_Q_THETA1, EXC_Q_THETA2, EXC_Q_THETA3, EXC_Q_A3, EXC_Q_THETA4};
+
+static int configure(const mechanics *m, const double *x, configuration *out)
+{
+    const exc_geometry *g = &m->body.geometry;
+    const double *q = x + X_Q, *qd = x + X_QD;
+    double lo[EXC_NACT], hi[EXC_NACT], tip_velocity[3], blade_up[3], force_rz[2];
+    double payload = fmax(x[X_PAYLOAD], 0.0), c1 = cos(q[EXC_Q_THETA1]), s1 = sin(q[EXC_Q_THETA1]);
+    double fill, radial_rate = 0.0, height_rate = 0.0;
+    mech_terms *terms = &out->terms;
+    int c, j;
+
+    if (mech_equations(&m->body, payload, q, qd, terms) != EXC_OK) {
+        return 1; /* the bucket linkage cannot be assembled at this theta4 */
+    }
+    if (factor_spd(terms->mass_matrix, out->factor)) {
+        return 1;
+    }
+    exc_actuator_limits(g, lo, hi);
+    out->stop_power = 0.0;
+    for (c = EXC_BOOM; c < EXC_NACT; c++) {
+        double dlength = terms->actuator_derivative[c];
+        double v = dlength * qd[cylinder_joint[c]];
+        double driven_mass;
+        j = cylinder_joint[c];
+        driven_mass = terms->mass_matrix[j][j] / (dlength * dlength);
+        out->stop[c] = end_stop_force(&m->stop[c], terms->actuator[c], v, lo[c], hi[c], driven_mass);
+        out->cylinder_velocity[c] = v;
+        out->stop_power += out->stop[c] * v;
+    }
+
+    /* the soil acts on the tooth tip; the blade runs from the tip up to the bucket pin G. The tip
+     * moves in the plane with (dr, dz) = J qd and, with the swing, at r theta1_dot across it. */
+    for (j = EXC_Q_THETA2; j < EXC_NQ; j++) {
+        radial_rate += terms->tip_jacobian[0][j] * qd[j];
+        height_rate += terms->tip_jacobian[1][j] * qd[j];
+    }
+    out->tip[0] = c1 * terms->tip[0];
+    out->tip[1] = s1 * terms->tip[0];
+    out->tip[2] = terms->tip[1];
+    out->tip[3] = terms->tip_pitch;
+    tip_velocity[0] = c1 * radial_rate - s1 * terms->tip[0] * qd[EXC_Q_THETA1];
+    tip_velocity[1] = s1 * radial_rate + c1 * terms->tip[0] * qd[EXC_Q_THETA1];
+    tip_velocity[2] = height_rate;
+    blade_up[0] = -cos(terms->tip_pitch) * c1;
+    blade_up[1] = -cos(terms->tip_pitch) * s1;
+    blade_up[2] = -sin(terms->tip_pitch);
+    soil_cutting(&m->soil, out->tip, tip_velocity, blade_up, &out->soil);
+    out->soil_power = out->soil.force[0] * tip_velocity[0] + out->soil.force[1] * tip_velocity[1]
+                      + out->soil.force[2] * tip_velocity[2];
+    /* generalised soil forces: the radial and vertical parts through the planar Jacobian, the part
+     * across the plane as a torque about the swing axis */
+    force_rz[0] = c1 * out->soil.force[0] + s1 * out->soil.force[1];
+    force_rz[1] = out->soil.force[2];
+    out->soil_swing_torque = terms->tip[0] * (c1 * out->soil.force[1] - s1 * out->soil.force[0]);
+    for (j = 0; j < EXC_NQ; j++) {
+        out->soil_generalised[j] = j == EXC_Q_THETA1 ? 0.0
+                                   : terms->tip_jacobian[0][j] * force_rz[0] + terms->tip_jacobian[1][j] * force_rz[1];
+    }
+    /* payload: the swept soil volume fills the bucket up to its capacity; opened past the dump
+     * angle, the bucket empties with a time constant */
+    fill = fmin(fmax((m->payload_capacity - payload) / (0.01 * m->payload_capacity), 0.0), 1.0);
+    out->payload_rate = m->soil.density * m->soil.width * out->soil.depth
+                        * sqrt(tip_velocity[0] * tip_velocity[0] + tip_velocity[1] * tip_velocity[1]
+                               + tip_velocity[2] * tip_velocity[2]) * fill;
+    /* the bucket empties fully from 2 deg past the dump angle on, a continuous onset */
+    out->payload_rate -= payload / m->dump_time * fmin(fmax((q[EXC_Q_THETA4] - m->dump_angle) / (2.0 * DEG), 0.0), 1.0);
+    return 0;
+}
+
+/* The configuration at x: the cache's when it holds for x, else computed into the cache. NULL
+ * where the equations do not hold at x (the cache is then empty). */
+static const configuration *configured(const mechanics *m, configuration_cache *cache, const double *x)
+{
+    if (cache->valid && memcmp(cache->state, x, sizeof cache->state) == 0) {
+        return &cache->at;
+    }
+    cache->valid = configure(m, x, &cache->at) == 0;
+    memcpy(cache->state, x, sizeof cache->state);
+    return cache->valid ? &cache->at : NULL;
 }
 
 /* Everything at one instant: the state rates, and (when m is the model itself) its outputs. */
@@ -122,113 +249,86 @@ typedef struct {
     double kinetic, potential;
 } instant;
 
-static const int cylinder_joint[EXC_NACT] = {EXC_Q_THETA1, EXC_Q_THETA2, EXC_Q_THETA3, EXC_Q_A3, EXC_Q_THETA4};
-
-/* elapsed: the time since the inputs were set, along which they ramp with their rates. */
-static int equations(const mechanics *m, const double *x, double elapsed, instant *out)
+/* The state rates and outputs at the configuration of state x under the inputs; elapsed: the time
+ * since the inputs were set, along which they ramp with their rates. */
+static void respond(const mechanics *m, const configuration *at, const double *x, double elapsed, instant *out)
 {
-    const exc_geometry *g = &m->body.geometry;
-    const double *q = x + X_Q, *qd = x + X_QD;
-    double lo[EXC_NACT], hi[EXC_NACT], tau[EXC_NQ], tip_velocity[3], blade_up[3], force_rz[2];
-    double payload = fmax(x[X_PAYLOAD], 0.0), c1 = cos(q[EXC_Q_THETA1]), s1 = sin(q[EXC_Q_THETA1]);
+    const mech_terms *terms = &at->terms;
+    const double *qd = x + X_QD;
+    double tau[EXC_NQ];
     const double swing_torque = m->swing_torque + m->swing_torque_rate * elapsed;
-    double input_power, friction_power = 0.0, stop_power = 0.0, soil_power, fill, radial_rate = 0.0, height_rate = 0.0;
-    mech_terms terms;
+    double input_power, friction_power = 0.0;
     int c, j;
 
-    if (mech_equations(&m->body, payload, q, qd, &terms) != EXC_OK) {
-        return 1; /* the bucket linkage cannot be assembled at this theta4 */
-    }
-    exc_actuator_limits(g, lo, hi);
     tau[EXC_Q_THETA1] = swing_torque;
-    out->actuator[EXC_SWING] = q[EXC_Q_THETA1];
+    out->actuator[EXC_SWING] = x[X_Q + EXC_Q_THETA1];
     out->actuator_rate[EXC_SWING] = qd[EXC_Q_THETA1];
     input_power = swing_torque * qd[EXC_Q_THETA1];
     /* cylinder forces do virtual work on their joint: tau_j = (d length / d q_j) F */
     for (c = EXC_BOOM; c < EXC_NACT; c++) {
-        double dlength = terms.actuator_derivative[c];
-        double v = dlength * qd[cylinder_joint[c]];
+        double v = at->cylinder_velocity[c];
         double force = m->force[c] + m->force_rate[c] * elapsed;
         double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure
                            + (m->pressure_cap_rate[c] + m->pressure_rod_rate[c]) * elapsed;
         double friction = seal_friction(&m->friction, v, pressures, (double)m->count[c]);
-        double driven_mass, stop;
         j = cylinder_joint[c];
-        driven_mass = terms.mass_matrix[j][j] / (dlength * dlength);
-        stop = end_stop_force(&m->stop[c], terms.actuator[c], v, lo[c], hi[c], driven_mass);
-        out->actuator[c] = terms.actuator[c];
+        out->actuator[c] = terms->actuator[c];
         out->actuator_rate[c] = v;
-        tau[j] = dlength * (force + friction + stop);
+        tau[j] = terms->actuator_derivative[c] * (force + friction + at->stop[c]);
         input_power += force * v;
         friction_power += friction * v;
-        stop_power += stop * v;
     }
-
-    /* the soil acts on the tooth tip; the blade runs from the tip up to the bucket pin G. The tip
-     * moves in the plane with (dr, dz) = J qd and, with the swing, at r theta1_dot across it. */
-    for (j = EXC_Q_THETA2; j < EXC_NQ; j++) {
-        radial_rate += terms.tip_jacobian[0][j] * qd[j];
-        height_rate += terms.tip_jacobian[1][j] * qd[j];
+    for (j = 0; j < 4; j++) {
+        out->tip[j] = at->tip[j];
     }
-    out->tip[0] = c1 * terms.tip[0];
-    out->tip[1] = s1 * terms.tip[0];
-    out->tip[2] = terms.tip[1];
-    out->tip[3] = terms.tip_pitch;
-    tip_velocity[0] = c1 * radial_rate - s1 * terms.tip[0] * qd[EXC_Q_THETA1];
-    tip_velocity[1] = s1 * radial_rate + c1 * terms.tip[0] * qd[EXC_Q_THETA1];
-    tip_velocity[2] = height_rate;
-    blade_up[0] = -cos(terms.tip_pitch) * c1;
-    blade_up[1] = -cos(terms.tip_pitch) * s1;
-    blade_up[2] = -sin(terms.tip_pitch);
-    soil_cutting(&m->soil, out->tip, tip_velocity, blade_up, &out->soil);
-    soil_power = out->soil.force[0] * tip_velocity[0] + out->soil.force[1] * tip_velocity[1]
-                 + out->soil.force[2] * tip_velocity[2];
-    /* generalised soil forces: the radial and vertical parts through the planar Jacobian, the part
-     * across the plane as a torque about the swing axis */
-    force_rz[0] = c1 * out->soil.force[0] + s1 * out->soil.force[1];
-    force_rz[1] = out->soil.force[2];
-    tau[EXC_Q_THETA1] += terms.tip[0] * (c1 * out->soil.force[1] - s1 * out->soil.force[0]);
+    out->soil = at->soil;
+    tau[EXC_Q_THETA1] += at->soil_swing_torque;
     for (j = 0; j < EXC_NQ; j++) {
         if (j != EXC_Q_THETA1) {
-            tau[j] += terms.tip_jacobian[0][j] * force_rz[0] + terms.tip_jacobian[1][j] * force_rz[1];
+            tau[j] += at->soil_generalised[j];
         }
-        tau[j] -= terms.coriolis[j] + terms.gravity[j];
+        tau[j] -= terms->coriolis[j] + terms->gravity[j];
         out->rate[X_Q + j] = qd[j];
     }
-    if (solve_spd(terms.mass_matrix, tau, out->rate + X_QD)) {
-        return 1;
-    }
-    /* payload: the swept soil volume fills the bucket up to its capacity; opened past the dump
-     * angle, the bucket empties with a time constant */
-    fill = fmin(fmax((m->payload_capacity - payload) / (0.01 * m->payload_capacity), 0.0), 1.0);
-    out->rate[X_PAYLOAD] = m->soil.density * m->soil.width * out->soil.depth
-                           * sqrt(tip_velocity[0] * tip_velocity[0] + tip_velocity[1] * tip_velocity[1]
-                                  + tip_velocity[2] * tip_velocity[2]) * fill;
-    /* the bucket empties fully from 2 deg past the dump angle on, a continuous onset */
-    out->rate[X_PAYLOAD] -= payload / m->dump_time * fmin(fmax((q[EXC_Q_THETA4] - m->dump_angle) / (2.0 * DEG), 0.0), 1.0);
+    solve_factored((double (*)[EXC_NQ])at->factor, tau, out->rate + X_QD);
+    out->rate[X_PAYLOAD] = at->payload_rate;
     out->rate[X_INPUT_WORK] = input_power;
     out->rate[X_FRICTION] = -friction_power;
-    out->rate[X_SOIL] = -soil_power;
-    out->rate[X_STOPS] = stop_power;
-    out->kinetic = terms.kinetic;
-    out->potential = terms.potential;
+    out->rate[X_SOIL] = -at->soil_power;
+    out->rate[X_STOPS] = at->stop_power;
+    out->kinetic = terms->kinetic;
+    out->potential = terms->potential;
+}
+
+/* The equations at state x, from scratch (for the difference quotients of partials()). */
+static int equations(const mechanics *m, const double *x, double elapsed, instant *out)
+{
+    configuration at;
+    if (configure(m, x, &at)) {
+        return 1;
+    }
+    respond(m, &at, x, elapsed, out);
     return 0;
 }
 
-/* The integrator's view: the model and the start of the interval its inputs ramp from. */
+/* The integrator's view: the model, its configuration cache and the start of the interval its
+ * inputs ramp from. */
 typedef struct {
     const mechanics *model;
+    configuration_cache *cache;
     double t_from;
 } integration;
 
 static int rates(void *context, double t, const double *x, double *dxdt)
 {
     const integration *in = context;
+    const configuration *at = configured(in->model, in->cache, x);
     instant now;
     int i;
-    if (equations(in->model, x, t - in->t_from, &now)) {
+    if (at == NULL) {
         return 1;
     }
+    respond(in->model, at, x, t - in->t_from, &now);
     for (i = 0; i < N_STATES; i++) {
         dxdt[i] = now.rate[i];
     }
@@ -272,8 +372,9 @@ static void evaluate(void *data, double time)
     mechanics *m = data;
     instant now;
     int i;
+    const configuration *at = configured(m, &m->cache, m->x);
     (void)time;
-    if (equations(m, m->x, 0.0, &now)) {
+    if (at == NULL) {
         for (i = 0; i < N_STATES; i++) {
             m->dx[i] = NAN; /* an importer's solver must step back */
         }
@@ -282,6 +383,7 @@ static void evaluate(void *data, double time)
         }
         return;
     }
+    respond(m, at, m->x, 0.0, &now);
     for (i = 0; i < N_STATES; i++) {
         m->dx[i] = now.rate[i];
     }
@@ -500,6 +602,7 @@ static void reset(void *data)
     }
     m->body.geometry.fourbar_side_J = machine.fourbar_side_J;
     m->body.geometry.fourbar_side_L = machine.fourbar_side_L;
+    m->cache.valid = 0;
 }
 
 static int validate(const void *data, char *why, size_t why_size)
@@ -587,6 +690,7 @@ static double initialize(void *data, double start_time)
     m->x[X_PAYLOAD] = m->initial_payload;
     holding_forces(m);
     memset(&m->work, 0, sizeof m->work);
+    m->cache.valid = 0; /* the parameters may have changed */
     evaluate(m, start_time);
     return FMU_NO_TIME_EVENT;
 }
@@ -615,6 +719,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
      * at the default solver.max_step pass. */
     settings.max_steps = 3000;
     in.model = m;
+    in.cache = &m->cache;
     in.t_from = t_from;
     if (erk_integrate(rates, &in, N_STATES, m->x, t_from, t_to, &settings, &m->work, why, why_size)) {
         return 1;
@@ -622,8 +727,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
     m->accepted_steps = (double)m->work.accepted;
     m->rejected_steps = (double)m->work.rejected;
     m->evaluations = (double)m->work.evaluations;
-    evaluate(m, t_to);
-    return 0;
+    return 0; /* the outputs at t_to: the framework's evaluate() after the step, on the inputs ramped to t_to */
 }
 
 /* ---- the variables ----------------------------------------------------------------------------- */
@@ -921,7 +1025,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VR_COUNT,
     .data_size = sizeof(mechanics),
-    .data_version = 4,
+    .data_version = 5,
     .default_experiment = {0.0, 10.0, 1e-6, 1e-3},
     .reset = reset,
     .validate = validate,
