@@ -92,12 +92,64 @@ typedef struct {
     double swing_inertia_gradient[EXC_NQ]; /* d J_swing / d q */
 } accumulator;
 
-/* A body of mass m and in-plane inertia I whose centre of mass moves with frame c; its inertia
- * about a vertical axis is I cos^2(alpha) (slender along its frame's x axis). */
-static void add_body(accumulator *acc, const frame *c, double m, double I)
+/* What a set of bodies and point masses fixed to one frame adds up to (exact, for every motion of
+ * the frame): the mass at the common centre of mass c, the in-plane inertia about c (the parts'
+ * own plus sum m |r - c|^2), and for the vertical axis the parts' own inertias (slender along the
+ * frame's x axis) plus the spread of the masses: with d = r - c in the frame and the frame at alpha,
+ * sum m ((R d).x)^2 = cos^2 xx - 2 sin cos xz + sin^2 zz (the second moments of d). The swing
+ * inertia about c is then cos^2 (own + xx) - 2 sin cos xz + sin^2 zz. Bodies and point masses share a
+ * frame: the 17 bodies and point masses make 7 composites, 7 passes over the Jacobians instead of 17. */
+typedef struct {
+    double mass;
+    exc_vec2 com;              /* in the frame */
+    double inertia;            /* in-plane, about com */
+    double swing_xx, swing_xz, swing_zz; /* as above; a lone slender body: (its inertia, 0, 0) */
+} composite;
+
+typedef struct {
+    exc_vec2 at; /* centre of mass in the frame */
+    double mass, inertia;
+} part;
+
+static composite composite_of(const part *parts, int n)
+{
+    composite out;
+    double own = 0.0, xx = 0.0, xz = 0.0, zz = 0.0;
+    int k;
+    memset(&out, 0, sizeof out);
+    for (k = 0; k < n; k++) {
+        out.mass += parts[k].mass;
+        out.com.x += parts[k].mass * parts[k].at.x;
+        out.com.z += parts[k].mass * parts[k].at.z;
+        own += parts[k].inertia;
+    }
+    if (out.mass > 0.0) {
+        out.com.x /= out.mass;
+        out.com.z /= out.mass;
+    }
+    for (k = 0; k < n; k++) {
+        const double dx = parts[k].at.x - out.com.x, dz = parts[k].at.z - out.com.z;
+        xx += parts[k].mass * dx * dx;
+        xz += parts[k].mass * dx * dz;
+        zz += parts[k].mass * dz * dz;
+    }
+    out.inertia = own + xx + zz;
+    out.swing_xx = own + xx;
+    out.swing_xz = xz;
+    out.swing_zz = zz;
+    return out;
+}
+
+/* A composite whose centre of mass moves with frame c (at c's angle alpha). */
+static void add_body(accumulator *acc, const frame *c, const composite *b)
 {
     mech_terms *t = acc->terms;
-    double v[2] = {0.0, 0.0}, cos2 = c->cos_angle * c->cos_angle, sin2 = 2.0 * c->sin_angle * c->cos_angle;
+    const double m = b->mass, I = b->inertia;
+    const double cos2 = c->cos_angle * c->cos_angle, sin_sq = c->sin_angle * c->sin_angle;
+    const double sin_double = 2.0 * c->sin_angle * c->cos_angle, cos_double = cos2 - sin_sq;
+    /* d(swing inertia about the com)/d alpha */
+    const double swing_slope = -sin_double * (b->swing_xx - b->swing_zz) - 2.0 * cos_double * b->swing_xz;
+    double v[2] = {0.0, 0.0};
     int i, j;
     if (m == 0.0 && I == 0.0) {
         return;
@@ -113,18 +165,19 @@ static void add_body(accumulator *acc, const frame *c, double m, double I)
         }
         t->coriolis[i] += m * (c->jp[0][i] * c->ap.x + c->jp[1][i] * c->ap.z) + I * c->ja[i] * c->aa;
         t->gravity[i] += m * acc->gravity * c->jp[1][i];
-        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] - I * sin2 * c->ja[i];
+        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] + swing_slope * c->ja[i];
     }
-    acc->swing_inertia += m * c->p.x * c->p.x + I * cos2;
+    acc->swing_inertia += m * c->p.x * c->p.x + cos2 * b->swing_xx - sin_double * b->swing_xz + sin_sq * b->swing_zz;
     t->kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1]) + 0.5 * I * c->omega * c->omega;
     t->potential += m * acc->gravity * c->p.z;
 }
 
-/* A body whose centre of mass is the point `local` of frame f (a point mass where I = 0). */
-static void add_point(accumulator *acc, const frame *f, exc_vec2 local, double m, double I)
+/* The parts fixed to frame f, as one composite at their centre of mass. */
+static void add_parts(accumulator *acc, const frame *f, const part *parts, int n)
 {
-    frame com = moved(f, local);
-    add_body(acc, &com, m, I);
+    const composite b = composite_of(parts, n);
+    frame com = moved(f, b.com);
+    add_body(acc, &com, &b);
 }
 
 int mech_equations(const mech_params *p, double payload_mass, const double q[EXC_NQ], const double qd[EXC_NQ],
@@ -161,23 +214,33 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     link = turned(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4,
                   linkage.link_rate - linkage.rocker_rate, linkage.link_curvature - linkage.rocker_curvature, qd);
 
-    add_point(&acc, &boom, p->boom.com, p->boom.mass, p->boom.inertia);
-    add_point(&acc, &outer_arm, p->outer_arm.com, p->outer_arm.mass, p->outer_arm.inertia);
-    add_point(&acc, &inner_arm, p->inner_arm.com, p->inner_arm.mass, p->inner_arm.inertia);
-    add_point(&acc, &bucket, p->bucket.com, p->bucket.mass, p->bucket.inertia);
-    add_point(&acc, &bucket, p->payload_com, payload_mass, 0.0);
-    add_point(&acc, &rocker, (exc_vec2){0.5 * g->rocker_KJ, 0.0}, p->rocker_mass,
-              p->rocker_mass * g->rocker_KJ * g->rocker_KJ / 12.0);
-    add_point(&acc, &link, (exc_vec2){0.5 * g->link_JL, 0.0}, p->link_mass, p->link_mass * g->link_JL * g->link_JL / 12.0);
-    /* cylinders: half the mass at each pin */
-    add_point(&acc, &upper, g->A_in_upper, 0.5 * cyl[EXC_BOOM], 0.0);
-    add_point(&acc, &boom, g->B_in_boom, 0.5 * cyl[EXC_BOOM], 0.0);
-    add_point(&acc, &boom, g->D_in_boom, 0.5 * cyl[EXC_ARM], 0.0);
-    add_point(&acc, &outer_arm, g->E_in_outer_arm, 0.5 * cyl[EXC_ARM], 0.0);
-    add_point(&acc, &outer_arm, p->outer_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
-    add_point(&acc, &inner_arm, p->inner_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
-    add_point(&acc, &inner_arm, g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0);
-    add_point(&acc, &link, (exc_vec2){0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0);
+    {
+        /* each body with the point masses on its frame; cylinders: half the mass at each pin */
+        const double rocker_inertia = p->rocker_mass * g->rocker_KJ * g->rocker_KJ / 12.0;
+        const double link_inertia = p->link_mass * g->link_JL * g->link_JL / 12.0;
+        const part on_upper[] = {{g->A_in_upper, 0.5 * cyl[EXC_BOOM], 0.0}};
+        const part on_boom[] = {{p->boom.com, p->boom.mass, p->boom.inertia},
+                                {g->B_in_boom, 0.5 * cyl[EXC_BOOM], 0.0},
+                                {g->D_in_boom, 0.5 * cyl[EXC_ARM], 0.0}};
+        const part on_outer_arm[] = {{p->outer_arm.com, p->outer_arm.mass, p->outer_arm.inertia},
+                                     {g->E_in_outer_arm, 0.5 * cyl[EXC_ARM], 0.0},
+                                     {p->outer_arm.com, 0.5 * cyl[EXC_TELE], 0.0}};
+        const part on_inner_arm[] = {{p->inner_arm.com, p->inner_arm.mass, p->inner_arm.inertia},
+                                     {p->inner_arm.com, 0.5 * cyl[EXC_TELE], 0.0},
+                                     {g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0}};
+        const part on_bucket[] = {{p->bucket.com, p->bucket.mass, p->bucket.inertia},
+                                  {p->payload_com, payload_mass, 0.0}};
+        const part on_rocker[] = {{{0.5 * g->rocker_KJ, 0.0}, p->rocker_mass, rocker_inertia}};
+        const part on_link[] = {{{0.5 * g->link_JL, 0.0}, p->link_mass, link_inertia},
+                                {{0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0}};
+        add_parts(&acc, &upper, on_upper, 1);
+        add_parts(&acc, &boom, on_boom, 3);
+        add_parts(&acc, &outer_arm, on_outer_arm, 3);
+        add_parts(&acc, &inner_arm, on_inner_arm, 3);
+        add_parts(&acc, &bucket, on_bucket, 2);
+        add_parts(&acc, &rocker, on_rocker, 1);
+        add_parts(&acc, &link, on_link, 2);
+    }
 
     for (i = PLANAR; i < EXC_NQ; i++) {
         int j;
