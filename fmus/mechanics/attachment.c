@@ -180,6 +180,34 @@ static void add_parts(accumulator *acc, const frame *f, const part *parts, int n
     add_body(acc, &com, &b);
 }
 
+/* d^2 length / d q^2 of each cylinder on its joint, from the slopes of exc_actuators_from_linkage.
+ * Hinge triangle: len^2 = a^2 + b^2 - 2 a b cos(phi), so len' = a b sin(phi) / len and
+ * len'' = (a b cos(phi) - len'^2) / len. Bucket: len^2 = |J - H|^2 with J' = r' n, n = perp(J - K)
+ * (r: the rocker's angle) and n' = -r' (J - K), so len'' = (|J'|^2 + (J - H).J'' - len'^2) / len,
+ * J'' = r'' n - r'^2 (J - K). The swing and the telescope are linear. */
+static void actuator_curvatures(const exc_geometry *g, const double q[EXC_NQ], const exc_bucket_linkage *k,
+                                const double act[EXC_NACT], const double slope[EXC_NACT], double out[EXC_NACT])
+{
+    const exc_hinge_triangle *triangles[2] = {&g->boom, &g->arm};
+    const exc_vec2 arm = {k->J.x - g->K_in_inner_arm.x, k->J.z - g->K_in_inner_arm.z};
+    const exc_vec2 cylinder = {k->J.x - g->H_in_inner_arm.x, k->J.z - g->H_in_inner_arm.z};
+    const exc_vec2 normal = {-arm.z, arm.x};
+    const double rate = k->rocker_rate, arm_squared = arm.x * arm.x + arm.z * arm.z;
+    int i;
+    for (i = 0; i < 2; i++) {
+        const exc_hinge_triangle *t = triangles[i];
+        const double product = t->r_fixed * t->r_moving;
+        out[EXC_BOOM + i] = (product * cos(q[EXC_Q_THETA2 + i] + t->offset) - slope[EXC_BOOM + i] * slope[EXC_BOOM + i])
+                            / act[EXC_BOOM + i];
+    }
+    out[EXC_SWING] = 0.0;
+    out[EXC_TELE] = 0.0;
+    out[EXC_BUCKET] = (rate * rate * arm_squared
+                       + k->rocker_curvature * (cylinder.x * normal.x + cylinder.z * normal.z)
+                       - rate * rate * (cylinder.x * arm.x + cylinder.z * arm.z)
+                       - slope[EXC_BUCKET] * slope[EXC_BUCKET]) / act[EXC_BUCKET];
+}
+
 int mech_equations(const mech_params *p, double payload_mass, const double q[EXC_NQ], const double qd[EXC_NQ],
                    mech_terms *out)
 {
@@ -260,6 +288,7 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     out->tip[1] = tip.p.z;
     out->tip_pitch = tip.angle;
     exc_actuators_from_linkage(g, q, &linkage, out->actuator, out->actuator_derivative);
+    actuator_curvatures(g, q, &linkage, out->actuator, out->actuator_derivative, out->actuator_curvature);
     return EXC_OK;
 }
 

@@ -37,6 +37,7 @@ typedef struct {
     double tip_pitch;
     double actuator[EXC_NACT];       /* swing angle and cylinder lengths */
     double actuator_derivative[EXC_NACT]; /* d actuator_i / d q_i */
+    double actuator_curvature[EXC_NACT];  /* d^2 actuator_i / d q_i^2 */
     double kinetic, potential;       /* J */
 } mech_terms;
 

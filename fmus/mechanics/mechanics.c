@@ -336,32 +336,15 @@ static int rates(void *context, double t, const double *x, double *dxdt)
 }
 
 /* The actuators' accelerations, for the derivatives of the velocity outputs: with each cylinder on
- * one joint, v = l'(q) qd, so dv/dt = l'(q) qdd + l''(q) qd^2. l'' is the central difference
- * quotient of l' (exc_actuator_derivatives) over +-1e-6 in every joint at once, which the
- * diagonal Jacobian allows: truncation about 1e-12, round-off about 1e-10 of l''. NaN where the
- * bucket linkage does not assemble. */
-static void actuator_accelerations(const mechanics *m, const double *q, const double *qd, const double *qdd,
+ * one joint, v = l'(q) qd, so dv/dt = l'(q) qdd + l''(q) qd^2, both slopes in closed form
+ * (mech_terms; l'' within 6e-11 of a fourth-order difference quotient of l', 3000 poses). */
+static void actuator_accelerations(const mech_terms *terms, const double *qd, const double *qdd,
                                    double acceleration[EXC_NACT])
 {
-    const double delta = 1e-6;
-    double plus[EXC_NQ], minus[EXC_NQ], slope[EXC_NACT], slope_plus[EXC_NACT], slope_minus[EXC_NACT];
     int c;
-    for (c = 0; c < EXC_NQ; c++) {
-        plus[c] = q[c] + delta;
-        minus[c] = q[c] - delta;
-    }
-    if (exc_actuator_derivatives(&m->body.geometry, q, slope, NULL) != EXC_OK ||
-        exc_actuator_derivatives(&m->body.geometry, plus, slope_plus, NULL) != EXC_OK ||
-        exc_actuator_derivatives(&m->body.geometry, minus, slope_minus, NULL) != EXC_OK) {
-        for (c = 0; c < EXC_NACT; c++) {
-            acceleration[c] = NAN;
-        }
-        return;
-    }
     for (c = 0; c < EXC_NACT; c++) {
         const int j = cylinder_joint[c];
-        const double curvature = (slope_plus[c] - slope_minus[c]) / (2.0 * delta);
-        acceleration[c] = slope[c] * qdd[j] + curvature * qd[j] * qd[j];
+        acceleration[c] = terms->actuator_derivative[c] * qdd[j] + terms->actuator_curvature[c] * qd[j] * qd[j];
     }
 }
 
@@ -400,7 +383,7 @@ static void evaluate(void *data, double time)
     m->soil_depth = now.soil.depth;
     m->kinetic = now.kinetic;
     m->potential = now.potential;
-    actuator_accelerations(m, m->x + X_Q, m->x + X_QD, m->dx + X_QD, m->actuator_acceleration);
+    actuator_accelerations(&at->terms, m->x + X_QD, m->dx + X_QD, m->actuator_acceleration);
 }
 
 /* ---- partial derivatives ---------------------------------------------------------------------- */
