@@ -7,7 +7,7 @@ The coupled dig cycle (scenarios/dig_cycle.toml, its [run] settings at 1 ms) run
 build; the master's coupling history holds every value and rate given to the Mechanics at every
 macro step. Each build then replays them alone (fmi2SetReal, fmi2SetRealInputDerivatives for the
 ramped links, fmi2DoStep) from the master's initialization; the two builds alternate, best of
---repeats. Reported: us per doStep (median and mean), the ratio to the baseline, the integrator's
+--repeats. Reported: us per doStep (wall median and mean, CPU median), the ratios to the baseline, the integrator's
 steps, rejections and evaluations per macro step, and the largest tip distance between the two
 replays per phase, so that a faster build shows at once whether it still computes the same motion.
 """
@@ -84,8 +84,9 @@ def record_inputs(scenario, plan, system: System, parameters) -> Recorded:
 
 
 def replay(system: System, plan, scenario, parameters, recorded: Recorded
-           ) -> tuple[list[float], NDArray[np.float64], list[float]]:
-    """The Mechanics alone from the master's initialization: doStep times, tip path, counters."""
+           ) -> tuple[list[float], list[float], NDArray[np.float64], list[float]]:
+    """The Mechanics alone from the master's initialization: doStep wall and CPU times, tip path,
+    counters."""
     simulation = CoSimulation(system, plan, settings_at_1_ms(scenario), parameters)
     try:
         instance = simulation.instances["mechanics"]
@@ -107,22 +108,23 @@ def replay(system: System, plan, scenario, parameters, recorded: Recorded
         steps = recorded.values.shape[0] - 1
         values = [(ctypes.c_double * len(recorded.names))(*row) for row in recorded.values[:steps]]
         rates = [(ctypes.c_double * max(1, len(ramped)))(*row[ramped_columns]) for row in recorded.rates[:steps]]
-        times, path = [], np.zeros((steps, 3))
-        clock = time.perf_counter
+        times, cpu_times, path = [], [], np.zeros((steps, 3))
+        clock, cpu_clock = time.perf_counter, time.thread_time
         t0 = float(plan.time[0])
         for k in range(steps):
             set_real(component, inputs, len(recorded.names), values[k])
             if ramped:
                 set_rates(component, ramped_refs, len(ramped), orders, rates[k])
-            start = clock()
+            start, cpu_start = clock(), cpu_clock()
             status = do_step(component, ctypes.c_double(t0 + k * STEP), ctypes.c_double(STEP), 1)
+            cpu_times.append(cpu_clock() - cpu_start)
             times.append(clock() - start)
             if status != 0:
                 raise RuntimeError(f"fmi2DoStep returned {status} at step {k}")
             get_real(component, tip_refs, 3, tip_values)
             path[k] = tip_values[:]
         counters = fmu.getReal([vr[n] for n in COUNTERS])
-        return times, path, counters
+        return times, cpu_times, path, counters
     finally:
         simulation.free()
 
@@ -139,25 +141,29 @@ def main() -> None:
     parameters = checked_parameters(scenario, systems["this build"], [])
     recorded = record_inputs(scenario, plan, systems["this build"], parameters)
     steps = recorded.values.shape[0] - 1
-    best: dict[str, tuple[float, float]] = {}
+    best: dict[str, tuple[float, float, float]] = {}
     paths: dict[str, NDArray[np.float64]] = {}
     counts: dict[str, list[float]] = {}
     for _ in range(args.repeats):
         for label in ("baseline", "this build"):  # alternating: both see the same load on the machine
-            times, path, counters = replay(systems[label], plan, scenario, parameters, recorded)
-            row = (statistics.median(times), statistics.mean(times))
-            best[label] = row if label not in best or row[0] < best[label][0] else best[label]
+            times, cpu_times, path, counters = replay(systems[label], plan, scenario, parameters, recorded)
+            row = (statistics.median(times), statistics.mean(times), statistics.median(cpu_times))
+            best[label] = (min(row[0], best[label][0]), min(row[1], best[label][1]),
+                           min(row[2], best[label][2])) if label in best else row
             paths[label], counts[label] = path, counters
     print(f"{scenario.name}: the Mechanics alone, replaying the master's inputs, {steps} macro steps of 1 ms, "
           f"best of {args.repeats} (alternating)")
-    print(f"  {'build':<14}{'median us':>10}{'mean us':>9}{'ratio':>7}{'steps':>7}{'rej.':>7}{'evals':>7}")
+    print(f"  {'build':<14}{'wall median':>12}{'mean':>8}{'ratio':>7}{'CPU median':>12}{'ratio':>7}"
+          f"{'steps':>7}{'rej.':>7}{'evals':>7}")
     for label in ("baseline", "this build"):
-        median, mean = best[label]
+        median, mean, cpu = best[label]
         accepted, rejected, evaluations = counts[label]
-        print(f"  {label:<14}{median * 1e6:>10.2f}{mean * 1e6:>9.2f}{median / best['baseline'][0]:>7.3f}"
+        print(f"  {label:<14}{median * 1e6:>12.2f}{mean * 1e6:>8.2f}{median / best['baseline'][0]:>7.3f}"
+              f"{cpu * 1e6:>12.2f}{cpu / best['baseline'][2]:>7.3f}"
               f"{accepted / steps:>7.3f}{rejected / steps:>7.3f}{evaluations / steps:>7.2f}")
-    print("  steps, rej., evals: the integrator's accepted and rejected steps and evaluations of the equations "
-          "per macro step")
+    print("  us per doStep, each the best of the repeats; CPU: the thread's (steadier than the wall clock on a "
+          "loaded machine); steps, rej., evals: the integrator's accepted and rejected steps and evaluations "
+          "of the right-hand side per macro step")
     distance = np.linalg.norm(paths["this build"] - paths["baseline"], axis=1)
     per_phase = int(round(5.0 / STEP))
     print("largest tip distance between the two replays per phase, mm: " + "  ".join(

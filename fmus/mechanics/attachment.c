@@ -27,6 +27,7 @@ typedef struct {
     double ja[EXC_NQ];      /* d angle / d q */
     double aa;              /* (d/dt ja) qd */
     double omega;           /* angular velocity */
+    int columns;            /* jp and ja are zero from this column on (the chain adds the joints in order) */
 } frame;
 
 static frame fixed_frame(exc_vec2 p)
@@ -35,6 +36,7 @@ static frame fixed_frame(exc_vec2 p)
     memset(&f, 0, sizeof f);
     f.p = p;
     f.cos_angle = 1.0;
+    f.columns = PLANAR;
     return f;
 }
 
@@ -49,6 +51,7 @@ static frame turned(const frame *f, double relative, int joint, double rate, dou
     out.ja[joint] += rate;
     out.aa += curvature * qd[joint] * qd[joint];
     out.omega += rate * qd[joint];
+    out.columns = joint + 1 > out.columns ? joint + 1 : out.columns;
     return out;
 }
 
@@ -62,7 +65,7 @@ static frame moved(const frame *f, exc_vec2 local)
     int j;
     out.p.x += r.x;
     out.p.z += r.z;
-    for (j = PLANAR; j < EXC_NQ; j++) {
+    for (j = PLANAR; j < f->columns; j++) {
         out.jp[0][j] -= r.z * f->ja[j];
         out.jp[1][j] += r.x * f->ja[j];
     }
@@ -81,6 +84,7 @@ static frame slid(const frame *f, int joint, const double q[EXC_NQ], const doubl
     out.jp[1][joint] += u.z;
     out.ap.x += -2.0 * qd[joint] * f->omega * u.z;
     out.ap.z += 2.0 * qd[joint] * f->omega * u.x;
+    out.columns = joint + 1 > out.columns ? joint + 1 : out.columns;
     return out;
 }
 
@@ -154,13 +158,14 @@ static void add_body(accumulator *acc, const frame *c, const composite *b)
     if (m == 0.0 && I == 0.0) {
         return;
     }
-    /* planar bodies do not depend on theta1: its column is zero, and M is symmetric */
-    for (j = PLANAR; j < EXC_NQ; j++) {
+    /* planar bodies do not depend on theta1: its column is zero, and M is symmetric; nor on the
+     * joints after the frame's in the chain */
+    for (j = PLANAR; j < c->columns; j++) {
         v[0] += c->jp[0][j] * acc->qd[j];
         v[1] += c->jp[1][j] * acc->qd[j];
     }
-    for (i = PLANAR; i < EXC_NQ; i++) {
-        for (j = i; j < EXC_NQ; j++) {
+    for (i = PLANAR; i < c->columns; i++) {
+        for (j = i; j < c->columns; j++) {
             t->mass_matrix[i][j] += m * (c->jp[0][i] * c->jp[0][j] + c->jp[1][i] * c->jp[1][j]) + I * c->ja[i] * c->ja[j];
         }
         t->coriolis[i] += m * (c->jp[0][i] * c->ap.x + c->jp[1][i] * c->ap.z) + I * c->ja[i] * c->aa;
