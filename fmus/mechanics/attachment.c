@@ -40,52 +40,48 @@ static frame fixed_frame(exc_vec2 p)
     return f;
 }
 
-/* The frame turned by a relative angle that depends on q[joint] alone, with d(angle)/d(q[joint])
- * = rate and d2(angle)/d(q[joint])^2 = curvature. */
-static frame turned(const frame *f, double relative, int joint, double rate, double curvature, const double qd[EXC_NQ])
+/* Turn the frame by a relative angle that depends on q[joint] alone, with d(angle)/d(q[joint])
+ * = rate and d2(angle)/d(q[joint])^2 = curvature. (The frame operations work in place: a chain of
+ * copies returned by value cost a quarter of the equations.) */
+static void turn(frame *f, double relative, int joint, double rate, double curvature, const double qd[EXC_NQ])
 {
-    frame out = *f;
-    out.angle += relative;
-    out.cos_angle = cos(out.angle);
-    out.sin_angle = sin(out.angle);
-    out.ja[joint] += rate;
-    out.aa += curvature * qd[joint] * qd[joint];
-    out.omega += rate * qd[joint];
-    out.columns = joint + 1 > out.columns ? joint + 1 : out.columns;
-    return out;
+    f->angle += relative;
+    f->cos_angle = cos(f->angle);
+    f->sin_angle = sin(f->angle);
+    f->ja[joint] += rate;
+    f->aa += curvature * qd[joint] * qd[joint];
+    f->omega += rate * qd[joint];
+    f->columns = joint + 1 > f->columns ? joint + 1 : f->columns;
 }
 
-/* The point `local` of frame f (as a frame with f's orientation):
+/* Move the frame to its point (x, z), keeping its orientation:
  * v = vO + w perp(r), a = aO + dw perp(r) - w^2 r. */
-static frame moved(const frame *f, exc_vec2 local)
+static void move(frame *f, double x, double z)
 {
-    double c = f->cos_angle, s = f->sin_angle;
-    exc_vec2 r = {c * local.x - s * local.z, s * local.x + c * local.z};
-    frame out = *f;
+    const double c = f->cos_angle, s = f->sin_angle;
+    const double rx = c * x - s * z, rz = s * x + c * z;
     int j;
-    out.p.x += r.x;
-    out.p.z += r.z;
+    f->p.x += rx;
+    f->p.z += rz;
     for (j = PLANAR; j < f->columns; j++) {
-        out.jp[0][j] -= r.z * f->ja[j];
-        out.jp[1][j] += r.x * f->ja[j];
+        f->jp[0][j] -= rz * f->ja[j];
+        f->jp[1][j] += rx * f->ja[j];
     }
-    out.ap.x += -r.z * f->aa - f->omega * f->omega * r.x;
-    out.ap.z += r.x * f->aa - f->omega * f->omega * r.z;
-    return out;
+    f->ap.x += -rz * f->aa - f->omega * f->omega * rx;
+    f->ap.z += rx * f->aa - f->omega * f->omega * rz;
 }
 
-/* The frame slid along its own x axis by q[joint] (the telescopic arm): besides the rotation of
+/* Slide the frame along its own x axis by q[joint] (the telescopic arm): besides the rotation of
  * the offset, d/dt adds qd[joint] u, and its acceleration the Coriolis term 2 qd[joint] w perp(u). */
-static frame slid(const frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
+static void slide(frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
 {
-    exc_vec2 u = {f->cos_angle, f->sin_angle};
-    frame out = moved(f, (exc_vec2){q[joint], 0.0});
-    out.jp[0][joint] += u.x;
-    out.jp[1][joint] += u.z;
-    out.ap.x += -2.0 * qd[joint] * f->omega * u.z;
-    out.ap.z += 2.0 * qd[joint] * f->omega * u.x;
-    out.columns = joint + 1 > out.columns ? joint + 1 : out.columns;
-    return out;
+    const double ux = f->cos_angle, uz = f->sin_angle;
+    move(f, q[joint], 0.0);
+    f->jp[0][joint] += ux;
+    f->jp[1][joint] += uz;
+    f->ap.x += -2.0 * qd[joint] * f->omega * uz;
+    f->ap.z += 2.0 * qd[joint] * f->omega * ux;
+    f->columns = joint + 1 > f->columns ? joint + 1 : f->columns;
 }
 
 typedef struct {
@@ -181,7 +177,8 @@ static void add_body(accumulator *acc, const frame *c, const composite *b)
 static void add_parts(accumulator *acc, const frame *f, const part *parts, int n)
 {
     const composite b = composite_of(parts, n);
-    frame com = moved(f, b.com);
+    frame com = *f;
+    move(&com, b.com.x, b.com.z);
     add_body(acc, &com, &b);
 }
 
@@ -234,18 +231,25 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     acc.swing_inertia = p->upper_inertia;
 
     upper = fixed_frame((exc_vec2){0.0, 0.0});
-    boom = moved(&upper, (exc_vec2){g->a1, g->d1});
-    boom = turned(&boom, q[EXC_Q_THETA2], EXC_Q_THETA2, 1.0, 0.0, qd);
-    outer_arm = moved(&boom, (exc_vec2){g->a2, 0.0});
-    outer_arm = turned(&outer_arm, q[EXC_Q_THETA3], EXC_Q_THETA3, 1.0, 0.0, qd);
-    inner_arm = slid(&outer_arm, EXC_Q_A3, q, qd);
-    bucket = turned(&inner_arm, q[EXC_Q_THETA4], EXC_Q_THETA4, 1.0, 0.0, qd);
-    pin_K = moved(&inner_arm, g->K_in_inner_arm);
+    boom = upper;
+    move(&boom, g->a1, g->d1);
+    turn(&boom, q[EXC_Q_THETA2], EXC_Q_THETA2, 1.0, 0.0, qd);
+    outer_arm = boom;
+    move(&outer_arm, g->a2, 0.0);
+    turn(&outer_arm, q[EXC_Q_THETA3], EXC_Q_THETA3, 1.0, 0.0, qd);
+    inner_arm = outer_arm;
+    slide(&inner_arm, EXC_Q_A3, q, qd);
+    bucket = inner_arm;
+    turn(&bucket, q[EXC_Q_THETA4], EXC_Q_THETA4, 1.0, 0.0, qd);
+    pin_K = inner_arm;
+    move(&pin_K, g->K_in_inner_arm.x, g->K_in_inner_arm.z);
     /* the rocker's and the link's directions relative to the arm depend on theta4 alone */
-    rocker = turned(&pin_K, linkage.rocker_angle, EXC_Q_THETA4, linkage.rocker_rate, linkage.rocker_curvature, qd);
-    link = moved(&rocker, (exc_vec2){g->rocker_KJ, 0.0});
-    link = turned(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4,
-                  linkage.link_rate - linkage.rocker_rate, linkage.link_curvature - linkage.rocker_curvature, qd);
+    rocker = pin_K;
+    turn(&rocker, linkage.rocker_angle, EXC_Q_THETA4, linkage.rocker_rate, linkage.rocker_curvature, qd);
+    link = rocker;
+    move(&link, g->rocker_KJ, 0.0);
+    turn(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4, linkage.link_rate - linkage.rocker_rate,
+         linkage.link_curvature - linkage.rocker_curvature, qd);
 
     {
         /* each body with the point masses on its frame; cylinders: half the mass at each pin */
@@ -287,7 +291,8 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
         out->coriolis[i] -= 0.5 * theta1_dot * theta1_dot * acc.swing_inertia_gradient[i];
     }
     out->kinetic += 0.5 * acc.swing_inertia * theta1_dot * theta1_dot;
-    tip = moved(&bucket, (exc_vec2){g->a4, 0.0});
+    tip = bucket;
+    move(&tip, g->a4, 0.0);
     memcpy(out->tip_jacobian, tip.jp, sizeof out->tip_jacobian);
     out->tip[0] = tip.p.x;
     out->tip[1] = tip.p.z;
