@@ -297,6 +297,8 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     out->tip[0] = tip.p.x;
     out->tip[1] = tip.p.z;
     out->tip_pitch = tip.angle;
+    out->tip_pitch_cos = tip.cos_angle;
+    out->tip_pitch_sin = tip.sin_angle;
     exc_actuators_from_linkage(g, q, &linkage, out->actuator, out->actuator_derivative);
     actuator_curvatures(g, q, &linkage, out->actuator, out->actuator_derivative, out->actuator_curvature);
     return EXC_OK;

@@ -34,7 +34,7 @@ typedef struct {
     double gravity[EXC_NQ];          /* g(q) = dV/dq */
     double tip_jacobian[2][EXC_NQ];  /* d(tip r, tip z)/dq in the attachment plane */
     double tip[2];                   /* tip (r, z) in the attachment plane */
-    double tip_pitch;
+    double tip_pitch, tip_pitch_cos, tip_pitch_sin;
     double actuator[EXC_NACT];       /* swing angle and cylinder lengths */
     double actuator_derivative[EXC_NACT]; /* d actuator_i / d q_i */
     double actuator_curvature[EXC_NACT];  /* d^2 actuator_i / d q_i^2 */

@@ -10,12 +10,18 @@
  * the breakaway level to the Coulomb level over the Stribeck velocity, plus viscous friction; the
  * tanh makes it pass smoothly through zero speed instead of jumping, over a speed widened at high
  * chamber pressures so that the seal never acts stiffer than max_damping. */
-double seal_friction(const friction_params *f, double velocity, double pressure_sum_gauge, double count)
+double seal_stribeck(const friction_params *f, double velocity)
+{
+    double ratio = velocity / f->stribeck_velocity;
+    return exp(-ratio * ratio);
+}
+
+double seal_friction(const friction_params *f, double velocity, double stribeck, double pressure_sum_gauge,
+                     double count)
 {
     double coulomb = f->coulomb_preload + f->coulomb_pressure_coeff * fmax(pressure_sum_gauge, 0.0);
     double breakaway = f->breakaway_ratio * coulomb;
-    double ratio = velocity / f->stribeck_velocity;
-    double level = coulomb + (breakaway - coulomb) * exp(-ratio * ratio);
+    double level = coulomb + (breakaway - coulomb) * stribeck;
     double smoothing = fmax(f->smoothing_velocity, breakaway / f->max_damping);
     return -count * (level * tanh(velocity / smoothing) + f->viscous * velocity);
 }

@@ -17,8 +17,12 @@ typedef struct {
     double max_damping;            /* N s/m: near zero speed the seal acts at most this stiffly */
 } friction_params;
 
-/* Friction force on the rod (opposing the velocity), for `count` cylinders in parallel. */
-double seal_friction(const friction_params *f, double velocity, double pressure_sum_gauge, double count);
+/* Friction force on the rod (opposing the velocity), for `count` cylinders in parallel, with the
+ * Stribeck factor of that velocity (seal_stribeck: it depends on the velocity alone, so the
+ * Mechanics computes it once per state for all the inputs it meets there). */
+double seal_friction(const friction_params *f, double velocity, double stribeck, double pressure_sum_gauge,
+                     double count);
+double seal_stribeck(const friction_params *f, double velocity);
 /* Its slope with respect to pressure_sum_gauge (0 up to and at 0, where the Coulomb level starts to grow). */
 double seal_friction_pressure_slope(const friction_params *f, double velocity, double pressure_sum_gauge,
                                     double count);

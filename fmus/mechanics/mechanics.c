@@ -43,6 +43,7 @@ typedef struct {
     mech_terms terms;
     double factor[EXC_NQ][EXC_NQ];           /* Cholesky factor of terms.mass_matrix */
     double cylinder_velocity[EXC_NACT];      /* [EXC_SWING] unused */
+    double stribeck[EXC_NACT];               /* the seal friction's factor at that velocity */
     double stop[EXC_NACT], stop_power;       /* end stop forces; [EXC_SWING] unused */
     double tip[4];
     soil_cut soil;
@@ -186,6 +187,7 @@ static int configure(const mechanics *m, const double *x, configuration *out)
         driven_mass = terms->mass_matrix[j][j] / (dlength * dlength);
         out->stop[c] = end_stop_force(&m->stop[c], terms->actuator[c], v, lo[c], hi[c], driven_mass);
         out->cylinder_velocity[c] = v;
+        out->stribeck[c] = seal_stribeck(&m->friction, v);
         out->stop_power += out->stop[c] * v;
     }
 
@@ -202,9 +204,9 @@ static int configure(const mechanics *m, const double *x, configuration *out)
     tip_velocity[0] = c1 * radial_rate - s1 * terms->tip[0] * qd[EXC_Q_THETA1];
     tip_velocity[1] = s1 * radial_rate + c1 * terms->tip[0] * qd[EXC_Q_THETA1];
     tip_velocity[2] = height_rate;
-    blade_up[0] = -cos(terms->tip_pitch) * c1;
-    blade_up[1] = -cos(terms->tip_pitch) * s1;
-    blade_up[2] = -sin(terms->tip_pitch);
+    blade_up[0] = -terms->tip_pitch_cos * c1;
+    blade_up[1] = -terms->tip_pitch_cos * s1;
+    blade_up[2] = -terms->tip_pitch_sin;
     soil_cutting(&m->soil, out->tip, tip_velocity, blade_up, &out->soil);
     out->soil_power = out->soil.force[0] * tip_velocity[0] + out->soil.force[1] * tip_velocity[1]
                       + out->soil.force[2] * tip_velocity[2];
@@ -270,7 +272,7 @@ static void respond(const mechanics *m, const configuration *at, const double *x
         double force = m->force[c] + m->force_rate[c] * elapsed;
         double pressures = m->pressure_cap[c] + m->pressure_rod[c] - 2.0 * m->tank_pressure
                            + (m->pressure_cap_rate[c] + m->pressure_rod_rate[c]) * elapsed;
-        double friction = seal_friction(&m->friction, v, pressures, (double)m->count[c]);
+        double friction = seal_friction(&m->friction, v, at->stribeck[c], pressures, (double)m->count[c]);
         j = cylinder_joint[c];
         out->actuator[c] = terms->actuator[c];
         out->actuator_rate[c] = v;
