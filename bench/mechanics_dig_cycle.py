@@ -25,10 +25,10 @@ from numpy.typing import NDArray
 
 import cosim.master
 from cosim.master import CoSimulation, Settings
-from cosim.planning import plan_scenario
+from cosim.planning import Plan, plan_scenario
 from cosim.project import ROOT
 from cosim.run import checked_parameters
-from cosim.scenario import load_scenario
+from cosim.scenario import Scenario, load_scenario
 from cosim.system import System, load_system
 
 STEP = 1e-3
@@ -44,12 +44,12 @@ class Recorded:
         self.names, self.ramped, self.values, self.rates = names, ramped, values, rates
 
 
-def settings_at_1_ms(scenario) -> Settings:
+def settings_at_1_ms(scenario: Scenario) -> Settings:
     run = scenario.run
     return Settings(STEP, run.algorithm, run.output_interval, run.extrapolation, run.tolerance, run.interpolation)
 
 
-def record_inputs(scenario, plan, system: System, parameters) -> Recorded:
+def record_inputs(scenario: Scenario, plan: Plan, system: System, parameters: dict[str, float]) -> Recorded:
     """The coupled run, with the StepLoop's history and slopes kept (the master drops them)."""
     kept: list[tuple] = []
     original = cosim.master.StepLoop
@@ -83,7 +83,7 @@ def record_inputs(scenario, plan, system: System, parameters) -> Recorded:
     return Recorded(names, ramps, history[:, columns].copy(), rates.copy())
 
 
-def replay(system: System, plan, scenario, parameters, recorded: Recorded
+def replay(system: System, plan: Plan, scenario: Scenario, parameters: dict[str, float], recorded: Recorded
            ) -> tuple[list[float], list[float], NDArray[np.float64], list[float]]:
     """The Mechanics alone from the master's initialization: doStep wall and CPU times, tip path,
     counters."""
