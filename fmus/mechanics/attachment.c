@@ -27,6 +27,7 @@ typedef struct {
     double ja[EXC_NQ];      /* d angle / d q */
     double aa;              /* (d/dt ja) qd */
     double omega;           /* angular velocity */
+    int columns;            /* jp and ja are zero from this column on (the chain adds the joints in order) */
 } frame;
 
 static frame fixed_frame(exc_vec2 p)
@@ -35,53 +36,52 @@ static frame fixed_frame(exc_vec2 p)
     memset(&f, 0, sizeof f);
     f.p = p;
     f.cos_angle = 1.0;
+    f.columns = PLANAR;
     return f;
 }
 
-/* The frame turned by a relative angle that depends on q[joint] alone, with d(angle)/d(q[joint])
- * = rate and d2(angle)/d(q[joint])^2 = curvature. */
-static frame turned(const frame *f, double relative, int joint, double rate, double curvature, const double qd[EXC_NQ])
+/* Turn the frame by a relative angle that depends on q[joint] alone, with d(angle)/d(q[joint])
+ * = rate and d2(angle)/d(q[joint])^2 = curvature. (The frame operations work in place: a chain of
+ * copies returned by value cost a quarter of the equations.) */
+static void turn(frame *f, double relative, int joint, double rate, double curvature, const double qd[EXC_NQ])
 {
-    frame out = *f;
-    out.angle += relative;
-    out.cos_angle = cos(out.angle);
-    out.sin_angle = sin(out.angle);
-    out.ja[joint] += rate;
-    out.aa += curvature * qd[joint] * qd[joint];
-    out.omega += rate * qd[joint];
-    return out;
+    f->angle += relative;
+    f->cos_angle = cos(f->angle);
+    f->sin_angle = sin(f->angle);
+    f->ja[joint] += rate;
+    f->aa += curvature * qd[joint] * qd[joint];
+    f->omega += rate * qd[joint];
+    f->columns = joint + 1 > f->columns ? joint + 1 : f->columns;
 }
 
-/* The point `local` of frame f (as a frame with f's orientation):
+/* Move the frame to its point (x, z), keeping its orientation:
  * v = vO + w perp(r), a = aO + dw perp(r) - w^2 r. */
-static frame moved(const frame *f, exc_vec2 local)
+static void move(frame *f, double x, double z)
 {
-    double c = f->cos_angle, s = f->sin_angle;
-    exc_vec2 r = {c * local.x - s * local.z, s * local.x + c * local.z};
-    frame out = *f;
+    const double c = f->cos_angle, s = f->sin_angle;
+    const double rx = c * x - s * z, rz = s * x + c * z;
     int j;
-    out.p.x += r.x;
-    out.p.z += r.z;
-    for (j = PLANAR; j < EXC_NQ; j++) {
-        out.jp[0][j] -= r.z * f->ja[j];
-        out.jp[1][j] += r.x * f->ja[j];
+    f->p.x += rx;
+    f->p.z += rz;
+    for (j = PLANAR; j < f->columns; j++) {
+        f->jp[0][j] -= rz * f->ja[j];
+        f->jp[1][j] += rx * f->ja[j];
     }
-    out.ap.x += -r.z * f->aa - f->omega * f->omega * r.x;
-    out.ap.z += r.x * f->aa - f->omega * f->omega * r.z;
-    return out;
+    f->ap.x += -rz * f->aa - f->omega * f->omega * rx;
+    f->ap.z += rx * f->aa - f->omega * f->omega * rz;
 }
 
-/* The frame slid along its own x axis by q[joint] (the telescopic arm): besides the rotation of
+/* Slide the frame along its own x axis by q[joint] (the telescopic arm): besides the rotation of
  * the offset, d/dt adds qd[joint] u, and its acceleration the Coriolis term 2 qd[joint] w perp(u). */
-static frame slid(const frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
+static void slide(frame *f, int joint, const double q[EXC_NQ], const double qd[EXC_NQ])
 {
-    exc_vec2 u = {f->cos_angle, f->sin_angle};
-    frame out = moved(f, (exc_vec2){q[joint], 0.0});
-    out.jp[0][joint] += u.x;
-    out.jp[1][joint] += u.z;
-    out.ap.x += -2.0 * qd[joint] * f->omega * u.z;
-    out.ap.z += 2.0 * qd[joint] * f->omega * u.x;
-    return out;
+    const double ux = f->cos_angle, uz = f->sin_angle;
+    move(f, q[joint], 0.0);
+    f->jp[0][joint] += ux;
+    f->jp[1][joint] += uz;
+    f->ap.x += -2.0 * qd[joint] * f->omega * uz;
+    f->ap.z += 2.0 * qd[joint] * f->omega * ux;
+    f->columns = joint + 1 > f->columns ? joint + 1 : f->columns;
 }
 
 typedef struct {
@@ -92,39 +92,122 @@ typedef struct {
     double swing_inertia_gradient[EXC_NQ]; /* d J_swing / d q */
 } accumulator;
 
-/* A body of mass m and in-plane inertia I whose centre of mass moves with frame c; its inertia
- * about a vertical axis is I cos^2(alpha) (slender along its frame's x axis). */
-static void add_body(accumulator *acc, const frame *c, double m, double I)
+/* What a set of bodies and point masses fixed to one frame adds up to (exact, for every motion of
+ * the frame): the mass at the common centre of mass c, the in-plane inertia about c (the parts'
+ * own plus sum m |r - c|^2), and for the vertical axis the parts' own inertias (slender along the
+ * frame's x axis) plus the spread of the masses: with d = r - c in the frame and the frame at alpha,
+ * sum m ((R d).x)^2 = cos^2 xx - 2 sin cos xz + sin^2 zz (the second moments of d). The swing
+ * inertia about c is then cos^2 (own + xx) - 2 sin cos xz + sin^2 zz. Bodies and point masses share a
+ * frame: the 17 bodies and point masses make 7 composites, 7 passes over the Jacobians instead of 17. */
+typedef struct {
+    double mass;
+    exc_vec2 com;              /* in the frame */
+    double inertia;            /* in-plane, about com */
+    double swing_xx, swing_xz, swing_zz; /* as above; a lone slender body: (its inertia, 0, 0) */
+} composite;
+
+typedef struct {
+    exc_vec2 at; /* centre of mass in the frame */
+    double mass, inertia;
+} part;
+
+static composite composite_of(const part *parts, int n)
+{
+    composite out;
+    double own = 0.0, xx = 0.0, xz = 0.0, zz = 0.0;
+    int k;
+    memset(&out, 0, sizeof out);
+    for (k = 0; k < n; k++) {
+        out.mass += parts[k].mass;
+        out.com.x += parts[k].mass * parts[k].at.x;
+        out.com.z += parts[k].mass * parts[k].at.z;
+        own += parts[k].inertia;
+    }
+    if (out.mass > 0.0) {
+        out.com.x /= out.mass;
+        out.com.z /= out.mass;
+    }
+    for (k = 0; k < n; k++) {
+        const double dx = parts[k].at.x - out.com.x, dz = parts[k].at.z - out.com.z;
+        xx += parts[k].mass * dx * dx;
+        xz += parts[k].mass * dx * dz;
+        zz += parts[k].mass * dz * dz;
+    }
+    out.inertia = own + xx + zz;
+    out.swing_xx = own + xx;
+    out.swing_xz = xz;
+    out.swing_zz = zz;
+    return out;
+}
+
+/* A composite whose centre of mass moves with frame c (at c's angle alpha). */
+static void add_body(accumulator *acc, const frame *c, const composite *b)
 {
     mech_terms *t = acc->terms;
-    double v[2] = {0.0, 0.0}, cos2 = c->cos_angle * c->cos_angle, sin2 = 2.0 * c->sin_angle * c->cos_angle;
+    const double m = b->mass, I = b->inertia;
+    const double cos2 = c->cos_angle * c->cos_angle, sin_sq = c->sin_angle * c->sin_angle;
+    const double sin_double = 2.0 * c->sin_angle * c->cos_angle, cos_double = cos2 - sin_sq;
+    /* d(swing inertia about the com)/d alpha */
+    const double swing_slope = -sin_double * (b->swing_xx - b->swing_zz) - 2.0 * cos_double * b->swing_xz;
+    double v[2] = {0.0, 0.0};
     int i, j;
     if (m == 0.0 && I == 0.0) {
         return;
     }
-    /* planar bodies do not depend on theta1: its column is zero, and M is symmetric */
-    for (j = PLANAR; j < EXC_NQ; j++) {
+    /* planar bodies do not depend on theta1: its column is zero, and M is symmetric; nor on the
+     * joints after the frame's in the chain */
+    for (j = PLANAR; j < c->columns; j++) {
         v[0] += c->jp[0][j] * acc->qd[j];
         v[1] += c->jp[1][j] * acc->qd[j];
     }
-    for (i = PLANAR; i < EXC_NQ; i++) {
-        for (j = i; j < EXC_NQ; j++) {
+    for (i = PLANAR; i < c->columns; i++) {
+        for (j = i; j < c->columns; j++) {
             t->mass_matrix[i][j] += m * (c->jp[0][i] * c->jp[0][j] + c->jp[1][i] * c->jp[1][j]) + I * c->ja[i] * c->ja[j];
         }
         t->coriolis[i] += m * (c->jp[0][i] * c->ap.x + c->jp[1][i] * c->ap.z) + I * c->ja[i] * c->aa;
         t->gravity[i] += m * acc->gravity * c->jp[1][i];
-        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] - I * sin2 * c->ja[i];
+        acc->swing_inertia_gradient[i] += 2.0 * m * c->p.x * c->jp[0][i] + swing_slope * c->ja[i];
     }
-    acc->swing_inertia += m * c->p.x * c->p.x + I * cos2;
+    acc->swing_inertia += m * c->p.x * c->p.x + cos2 * b->swing_xx - sin_double * b->swing_xz + sin_sq * b->swing_zz;
     t->kinetic += 0.5 * m * (v[0] * v[0] + v[1] * v[1]) + 0.5 * I * c->omega * c->omega;
     t->potential += m * acc->gravity * c->p.z;
 }
 
-/* A body whose centre of mass is the point `local` of frame f (a point mass where I = 0). */
-static void add_point(accumulator *acc, const frame *f, exc_vec2 local, double m, double I)
+/* The parts fixed to frame f, as one composite at their centre of mass. */
+static void add_parts(accumulator *acc, const frame *f, const part *parts, int n)
 {
-    frame com = moved(f, local);
-    add_body(acc, &com, m, I);
+    const composite b = composite_of(parts, n);
+    frame com = *f;
+    move(&com, b.com.x, b.com.z);
+    add_body(acc, &com, &b);
+}
+
+/* d^2 length / d q^2 of each cylinder on its joint, from the slopes of exc_actuators_from_linkage.
+ * Hinge triangle: len^2 = a^2 + b^2 - 2 a b cos(phi), so len' = a b sin(phi) / len and
+ * len'' = (a b cos(phi) - len'^2) / len. Bucket: len^2 = |J - H|^2 with J' = r' n, n = perp(J - K)
+ * (r: the rocker's angle) and n' = -r' (J - K), so len'' = (|J'|^2 + (J - H).J'' - len'^2) / len,
+ * J'' = r'' n - r'^2 (J - K). The swing and the telescope are linear. */
+static void actuator_curvatures(const exc_geometry *g, const double q[EXC_NQ], const exc_bucket_linkage *k,
+                                const double act[EXC_NACT], const double slope[EXC_NACT], double out[EXC_NACT])
+{
+    const exc_hinge_triangle *triangles[2] = {&g->boom, &g->arm};
+    const exc_vec2 arm = {k->J.x - g->K_in_inner_arm.x, k->J.z - g->K_in_inner_arm.z};
+    const exc_vec2 cylinder = {k->J.x - g->H_in_inner_arm.x, k->J.z - g->H_in_inner_arm.z};
+    const exc_vec2 normal = {-arm.z, arm.x};
+    const double rate = k->rocker_rate, arm_squared = arm.x * arm.x + arm.z * arm.z;
+    int i;
+    for (i = 0; i < 2; i++) {
+        const exc_hinge_triangle *t = triangles[i];
+        const double product = t->r_fixed * t->r_moving;
+        out[EXC_BOOM + i] = (product * cos(q[EXC_Q_THETA2 + i] + t->offset) - slope[EXC_BOOM + i] * slope[EXC_BOOM + i])
+                            / act[EXC_BOOM + i];
+    }
+    out[EXC_SWING] = 0.0;
+    out[EXC_TELE] = 0.0;
+    out[EXC_BUCKET] = (rate * rate * arm_squared
+                       + k->rocker_curvature * (cylinder.x * normal.x + cylinder.z * normal.z)
+                       - rate * rate * (cylinder.x * arm.x + cylinder.z * arm.z)
+                       - slope[EXC_BUCKET] * slope[EXC_BUCKET]) / act[EXC_BUCKET];
 }
 
 int mech_equations(const mech_params *p, double payload_mass, const double q[EXC_NQ], const double qd[EXC_NQ],
@@ -148,36 +231,53 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
     acc.swing_inertia = p->upper_inertia;
 
     upper = fixed_frame((exc_vec2){0.0, 0.0});
-    boom = moved(&upper, (exc_vec2){g->a1, g->d1});
-    boom = turned(&boom, q[EXC_Q_THETA2], EXC_Q_THETA2, 1.0, 0.0, qd);
-    outer_arm = moved(&boom, (exc_vec2){g->a2, 0.0});
-    outer_arm = turned(&outer_arm, q[EXC_Q_THETA3], EXC_Q_THETA3, 1.0, 0.0, qd);
-    inner_arm = slid(&outer_arm, EXC_Q_A3, q, qd);
-    bucket = turned(&inner_arm, q[EXC_Q_THETA4], EXC_Q_THETA4, 1.0, 0.0, qd);
-    pin_K = moved(&inner_arm, g->K_in_inner_arm);
+    boom = upper;
+    move(&boom, g->a1, g->d1);
+    turn(&boom, q[EXC_Q_THETA2], EXC_Q_THETA2, 1.0, 0.0, qd);
+    outer_arm = boom;
+    move(&outer_arm, g->a2, 0.0);
+    turn(&outer_arm, q[EXC_Q_THETA3], EXC_Q_THETA3, 1.0, 0.0, qd);
+    inner_arm = outer_arm;
+    slide(&inner_arm, EXC_Q_A3, q, qd);
+    bucket = inner_arm;
+    turn(&bucket, q[EXC_Q_THETA4], EXC_Q_THETA4, 1.0, 0.0, qd);
+    pin_K = inner_arm;
+    move(&pin_K, g->K_in_inner_arm.x, g->K_in_inner_arm.z);
     /* the rocker's and the link's directions relative to the arm depend on theta4 alone */
-    rocker = turned(&pin_K, linkage.rocker_angle, EXC_Q_THETA4, linkage.rocker_rate, linkage.rocker_curvature, qd);
-    link = moved(&rocker, (exc_vec2){g->rocker_KJ, 0.0});
-    link = turned(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4,
-                  linkage.link_rate - linkage.rocker_rate, linkage.link_curvature - linkage.rocker_curvature, qd);
+    rocker = pin_K;
+    turn(&rocker, linkage.rocker_angle, EXC_Q_THETA4, linkage.rocker_rate, linkage.rocker_curvature, qd);
+    link = rocker;
+    move(&link, g->rocker_KJ, 0.0);
+    turn(&link, linkage.link_angle - linkage.rocker_angle, EXC_Q_THETA4, linkage.link_rate - linkage.rocker_rate,
+         linkage.link_curvature - linkage.rocker_curvature, qd);
 
-    add_point(&acc, &boom, p->boom.com, p->boom.mass, p->boom.inertia);
-    add_point(&acc, &outer_arm, p->outer_arm.com, p->outer_arm.mass, p->outer_arm.inertia);
-    add_point(&acc, &inner_arm, p->inner_arm.com, p->inner_arm.mass, p->inner_arm.inertia);
-    add_point(&acc, &bucket, p->bucket.com, p->bucket.mass, p->bucket.inertia);
-    add_point(&acc, &bucket, p->payload_com, payload_mass, 0.0);
-    add_point(&acc, &rocker, (exc_vec2){0.5 * g->rocker_KJ, 0.0}, p->rocker_mass,
-              p->rocker_mass * g->rocker_KJ * g->rocker_KJ / 12.0);
-    add_point(&acc, &link, (exc_vec2){0.5 * g->link_JL, 0.0}, p->link_mass, p->link_mass * g->link_JL * g->link_JL / 12.0);
-    /* cylinders: half the mass at each pin */
-    add_point(&acc, &upper, g->A_in_upper, 0.5 * cyl[EXC_BOOM], 0.0);
-    add_point(&acc, &boom, g->B_in_boom, 0.5 * cyl[EXC_BOOM], 0.0);
-    add_point(&acc, &boom, g->D_in_boom, 0.5 * cyl[EXC_ARM], 0.0);
-    add_point(&acc, &outer_arm, g->E_in_outer_arm, 0.5 * cyl[EXC_ARM], 0.0);
-    add_point(&acc, &outer_arm, p->outer_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
-    add_point(&acc, &inner_arm, p->inner_arm.com, 0.5 * cyl[EXC_TELE], 0.0);
-    add_point(&acc, &inner_arm, g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0);
-    add_point(&acc, &link, (exc_vec2){0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0);
+    {
+        /* each body with the point masses on its frame; cylinders: half the mass at each pin */
+        const double rocker_inertia = p->rocker_mass * g->rocker_KJ * g->rocker_KJ / 12.0;
+        const double link_inertia = p->link_mass * g->link_JL * g->link_JL / 12.0;
+        const part on_upper[] = {{g->A_in_upper, 0.5 * cyl[EXC_BOOM], 0.0}};
+        const part on_boom[] = {{p->boom.com, p->boom.mass, p->boom.inertia},
+                                {g->B_in_boom, 0.5 * cyl[EXC_BOOM], 0.0},
+                                {g->D_in_boom, 0.5 * cyl[EXC_ARM], 0.0}};
+        const part on_outer_arm[] = {{p->outer_arm.com, p->outer_arm.mass, p->outer_arm.inertia},
+                                     {g->E_in_outer_arm, 0.5 * cyl[EXC_ARM], 0.0},
+                                     {p->outer_arm.com, 0.5 * cyl[EXC_TELE], 0.0}};
+        const part on_inner_arm[] = {{p->inner_arm.com, p->inner_arm.mass, p->inner_arm.inertia},
+                                     {p->inner_arm.com, 0.5 * cyl[EXC_TELE], 0.0},
+                                     {g->H_in_inner_arm, 0.5 * cyl[EXC_BUCKET], 0.0}};
+        const part on_bucket[] = {{p->bucket.com, p->bucket.mass, p->bucket.inertia},
+                                  {p->payload_com, payload_mass, 0.0}};
+        const part on_rocker[] = {{{0.5 * g->rocker_KJ, 0.0}, p->rocker_mass, rocker_inertia}};
+        const part on_link[] = {{{0.5 * g->link_JL, 0.0}, p->link_mass, link_inertia},
+                                {{0.0, 0.0}, 0.5 * cyl[EXC_BUCKET], 0.0}};
+        add_parts(&acc, &upper, on_upper, 1);
+        add_parts(&acc, &boom, on_boom, 3);
+        add_parts(&acc, &outer_arm, on_outer_arm, 3);
+        add_parts(&acc, &inner_arm, on_inner_arm, 3);
+        add_parts(&acc, &bucket, on_bucket, 2);
+        add_parts(&acc, &rocker, on_rocker, 1);
+        add_parts(&acc, &link, on_link, 2);
+    }
 
     for (i = PLANAR; i < EXC_NQ; i++) {
         int j;
@@ -191,12 +291,16 @@ int mech_equations(const mech_params *p, double payload_mass, const double q[EXC
         out->coriolis[i] -= 0.5 * theta1_dot * theta1_dot * acc.swing_inertia_gradient[i];
     }
     out->kinetic += 0.5 * acc.swing_inertia * theta1_dot * theta1_dot;
-    tip = moved(&bucket, (exc_vec2){g->a4, 0.0});
+    tip = bucket;
+    move(&tip, g->a4, 0.0);
     memcpy(out->tip_jacobian, tip.jp, sizeof out->tip_jacobian);
     out->tip[0] = tip.p.x;
     out->tip[1] = tip.p.z;
     out->tip_pitch = tip.angle;
+    out->tip_pitch_cos = tip.cos_angle;
+    out->tip_pitch_sin = tip.sin_angle;
     exc_actuators_from_linkage(g, q, &linkage, out->actuator, out->actuator_derivative);
+    actuator_curvatures(g, q, &linkage, out->actuator, out->actuator_derivative, out->actuator_curvature);
     return EXC_OK;
 }
 
