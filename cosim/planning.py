@@ -18,17 +18,14 @@ import threading
 from dataclasses import dataclass
 from typing import Iterator
 
-import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
-from scipy.interpolate import CubicSpline
 
 from .kinematics import Kinematics, KinematicsError
 from .kinematics import default as default_kinematics
 from .machine import ACTUATORS, JOINTS, load_machine
 from .scenario import KeyPoint, PlanSpec, Scenario
 from .schema import InputError
-from .twin import Twin
 
 
 @contextlib.contextmanager
@@ -277,6 +274,8 @@ def _pitch_profile(spec: PlanSpec, source: str, kin: Kinematics, a3: float):
     if spec.pitch_mode == "keypoints":
         pitches = [k.pitch for k in spec.keypoints]
         return lambda i, s: (pitches[i] + s * (pitches[i + 1] - pitches[i]), np.full_like(s, pitches[i + 1] - pitches[i]))
+    from scipy.interpolate import CubicSpline  # 0.6-1.4 s to import, for this pitch mode alone
+
     nodes = np.linspace(0.0, 1.0, NODES_PER_SEGMENT)
     node_pitch = optimise_pitch(spec, source, kin, a3, nodes)
     splines = [CubicSpline(nodes, node_pitch[i]) for i in range(len(spec.keypoints) - 1)]
@@ -288,6 +287,10 @@ def optimise_pitch(spec: PlanSpec, source: str, kin: Kinematics, a3: float, node
     """Pitch at the nodes of every segment, shape (segments, nodes): maximal distance of boom, arm and
     bucket cylinders from their stroke ends (a quartic penalty, steep near the ends, flat in the
     middle), with a small curvature penalty so that the pitch varies smoothly along the path."""
+    import casadi as ca  # imported here, as is the twin: a plan with key-point pitch needs neither
+
+    from .twin import Twin
+
     points = np.array([k.tip for k in spec.keypoints])
     segments = len(points) - 1
     tips = points[:-1, None, :] + nodes[None, :, None] * (points[1:] - points[:-1])[:, None, :]
