@@ -26,8 +26,6 @@ from functools import lru_cache
 from typing import Callable
 
 import numpy as np
-from scikits.odes import ode
-from scikits.odes.sundials.cvode import StatusEnum
 
 from .master import CoSimulation, CoSimulationError, Instance, Records, RunResult
 from .project import shared_library
@@ -99,6 +97,9 @@ class Monolithic(CoSimulation):
     complete_every_step = False  # call fmi2CompletedIntegratorStep also where no FMU needs it
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
+        from scikits.odes import ode  # here: a co-simulation run needs the ALGORITHM name alone, not CVODE
+        from scikits.odes.sundials.cvode import StatusEnum
+
         settings, plan = self.settings, self.plan
         h = settings.macro_step
         t0, t_end = float(plan.time[0]), float(plan.time[-1])
