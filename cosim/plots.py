@@ -1,23 +1,96 @@
 """Figures of a plan: joint angles, cylinder lengths, the tip path in the XZ plane (the paper's
-Figs. 7-9), with the machine drawn at the first and last pose."""
+Figs. 7-9), with the machine drawn at the first and last pose; and of a run.
+
+Each figure is drawn once, at the resolution it is written in, with its axes placed when it is
+made (fixed margins in inches): tight_layout measured every text by drawing the figure once more,
+and a figure made at another resolution than it was saved at laid out its text twice. Time series
+longer than four samples per pixel column are drawn through the samples that cover the same pixels
+(`envelope`). bench/figures.py measures both."""
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from numpy.typing import NDArray
+from PIL import Image
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+from .kinematics import Kinematics
+from .machine import CYLINDERS
+from .planning import Plan
 
-from .kinematics import Kinematics  # noqa: E402
-from .machine import CYLINDERS  # noqa: E402
-from .planning import Plan  # noqa: E402
-
+DPI = 120  # the figures' resolution, dots per inch
 JOINT_LABELS = (r"$\theta_1$ swing", r"$\theta_2$ boom", r"$\theta_3$ arm", r"$\theta_4$ bucket")
 # Bodies as chains of pins, for drawing the attachment.
 BODIES = (("C", "B", "D", "F"), ("F", "E", "G"), ("G", "H", "K"), ("K", "J"), ("J", "L"), ("G", "L", "tip"))
 CYLINDER_PINS = (("A", "B"), ("D", "E"), ("H", "J"))
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Where a figure's axes go, inches: the margins around the panels and the gaps between them
+    (room for the tick labels, the axis labels and the titles at the default font sizes)."""
+    left: float = 0.85
+    right: float = 0.25
+    bottom: float = 0.6
+    top: float = 0.4
+    width_gap: float = 0.85
+    height_gap: float = 0.6
+
+
+def envelope(x: NDArray[np.float64], y: NDArray[np.float64], columns: int
+             ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The samples of the line (x increasing) that a plot `columns` pixels wide needs: in each
+    pixel column of x's range its first, lowest, highest and last sample, in order (M4, Jugel et
+    al., VLDB 2014): the line through them covers the pixels of the line through all samples, so
+    every peak stays. All samples when there are at most four per column."""
+    count = len(x)
+    if count <= 4 * columns or not x[-1] > x[0]:
+        return x, y
+    bins = np.minimum(((x - x[0]) * (columns / (x[-1] - x[0]))).astype(np.intp), columns - 1)
+    first = np.flatnonzero(np.diff(bins, prepend=-1))
+    last = np.append(first[1:] - 1, count - 1)
+    by_value = np.lexsort((y, bins))  # within each column from the lowest sample to the highest
+    keep = np.unique(np.concatenate([first, last, by_value[first], by_value[last]]))
+    return x[keep], y[keep]
+
+
+def _series(axis, x: NDArray[np.float64], y: NDArray[np.float64], *args, **kwargs) -> None:
+    """axis.plot of a time series, through the samples its width in pixels needs (envelope)."""
+    axis.plot(*envelope(np.asarray(x), np.asarray(y), max(1, int(axis.bbox.width))), *args, **kwargs)
+
+
+def _figure(width: float, height: float, rows: int = 1, cols: int = 1, margins: Margins = Margins(),
+            **grid) -> tuple[Figure, np.ndarray]:
+    """A figure of rows x cols axes in fixed places (grid: height_ratios, sharex, sharey); titles at
+    the top of their axes (no search for tick labels above them: no axes here has any)."""
+    figure = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(figure)
+    ratios = grid.pop("height_ratios", None)
+    axes_width = (width - margins.left - margins.right - (cols - 1) * margins.width_gap) / cols
+    axes_height = (height - margins.bottom - margins.top - (rows - 1) * margins.height_gap) / rows
+    spec = figure.add_gridspec(rows, cols, left=margins.left / width, right=1.0 - margins.right / width,
+                               bottom=margins.bottom / height, top=1.0 - margins.top / height,
+                               wspace=margins.width_gap / axes_width, hspace=margins.height_gap / axes_height,
+                               height_ratios=ratios)
+    with matplotlib.rc_context({"axes.titley": 1.0}):  # a title's place fixed, not searched at every draw
+        axes = spec.subplots(squeeze=False, **grid)
+    return figure, axes
+
+
+def _save(figure: Figure, path: Path) -> Path:
+    """The figure drawn once on its Agg canvas and written as an RGB PNG at zlib level 1: the
+    background is opaque, so the alpha channel carried nothing, and level 1 encodes in half the
+    time of the default 6 for 1 % larger files than before (bench/figures.py)."""
+    canvas = figure.canvas
+    canvas.draw()
+    width, height = canvas.get_width_height(physical=True)
+    image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1).convert("RGB")
+    image.save(path, format="png", compress_level=1, dpi=(DPI, DPI))
+    return path
 
 
 def plan_figures(plan: Plan, kin: Kinematics, directory: Path, title: str) -> list[Path]:
@@ -35,12 +108,12 @@ def _keypoint_lines(axis, plan: Plan) -> None:
 
 
 def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
-    figure, (angles, arm) = plt.subplots(2, 1, figsize=(8, 6), sharex=True, height_ratios=(3, 1))
+    figure, ((angles,), (arm,)) = _figure(8, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
     for label, column in zip(JOINT_LABELS, (0, 1, 2, 4)):
-        angles.plot(plan.time, np.degrees(plan.joints[:, column]), label=label)
+        _series(angles, plan.time, np.degrees(plan.joints[:, column]), label=label)
     angles.set_ylabel("joint angle [deg]")
     angles.legend(loc="best", fontsize="small")
-    arm.plot(plan.time, plan.joints[:, 3] * 1000.0, color="tab:purple", label="$a_3$ arm length")
+    _series(arm, plan.time, plan.joints[:, 3] * 1000.0, color="tab:purple", label="$a_3$ arm length")
     arm.set_ylabel("$a_3$ [mm]")
     arm.set_xlabel("time [s]")
     for axis in (angles, arm):
@@ -52,9 +125,9 @@ def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
 
 def _cylinder_lengths(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
     lo, hi = kin.actuator_limits()
-    figure, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    figure, axes = _figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
     for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
-        axis.plot(plan.time, plan.actuators[:, index] * 1000.0, color=f"C{index}")
+        _series(axis, plan.time, plan.actuators[:, index] * 1000.0, color=f"C{index}")
         axis.axhspan(lo[index] * 1000.0, hi[index] * 1000.0, color="0.93", zorder=0, label="stroke")
         pad = 0.05 * (hi[index] - lo[index]) * 1000.0
         axis.set_ylim(lo[index] * 1000.0 - pad, hi[index] * 1000.0 + pad)
@@ -69,7 +142,7 @@ def _cylinder_lengths(plan: Plan, kin: Kinematics, path: Path, title: str) -> Pa
 
 
 def _tip_path(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
-    figure, axis = plt.subplots(figsize=(9, 6))
+    figure, ((axis,),) = _figure(9, 6)
     for index, shade in ((0, "0.55"), (len(plan.time) - 1, "0.2")):
         _draw_machine(axis, kin, plan.joints[index], shade, f"pose at t = {plan.time[index]:.1f} s")
     radius = np.hypot(plan.tip[:, 0], plan.tip[:, 1])
@@ -86,21 +159,15 @@ def _tip_path(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
     return _save(figure, path)
 
 
-def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str) -> None:
+def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str | None) -> None:
+    """The attachment in one pose: its bodies as one line (the chains apart), its cylinders as
+    another, thicker and lighter."""
     pins = {name: point * 1000.0 for name, point in kin.pins(q).items()}
-    for number, body in enumerate(BODIES):
-        xz = np.array([pins[name] for name in body])
-        axis.plot(xz[:, 0], xz[:, 1], "-", color=shade, linewidth=1.5, label=label if number == 0 else None)
-    for base, rod in CYLINDER_PINS:
-        xz = np.array([pins[base], pins[rod]])
-        axis.plot(xz[:, 0], xz[:, 1], "-", color=shade, linewidth=4, alpha=0.5, solid_capstyle="butt")
-
-
-def _save(figure, path: Path) -> Path:
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+    gap = np.full((1, 2), np.nan)
+    bodies = np.concatenate([row for body in BODIES for row in (np.array([pins[name] for name in body]), gap)])
+    cylinders = np.concatenate([row for ends in CYLINDER_PINS for row in (np.array([pins[name] for name in ends]), gap)])
+    axis.plot(bodies[:, 0], bodies[:, 1], "-", color=shade, linewidth=1.5, label=label)
+    axis.plot(cylinders[:, 0], cylinders[:, 1], "-", color=shade, linewidth=4, alpha=0.5, solid_capstyle="butt")
 
 
 def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
@@ -116,7 +183,7 @@ def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, tit
         _run_tip_path(columns, plan, directory / "tip_path_xz.png", title),
         _run_cylinders(columns, plan, directory / "cylinder_lengths.png", title),
         _run_joints(columns, plan, directory / "joint_angles.png", title),
-        _series(time, [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
+        _curves(time, [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
                 + [("hydraulics.pump.pressure", "pump")], columns, 1e-5, "pressure [bar]",
                 directory / "pressures.png", f"{title}: chamber and pump pressures"),
         _pump(columns, directory / "pump.png", title),
@@ -126,13 +193,15 @@ def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, tit
 
 def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: str) -> Path:
     """The machine as simulated at the start and at the end of every phase (the paper's Fig. 13),
-    in its attachment plane, with the ground."""
+    in its attachment plane, with the ground: panels of one scale, so their axes are shared and
+    labelled at the figure's edges."""
     times = plan.keypoint_times
     labels = ["start"] + list(plan.phase_names)
     count = len(times)
     cols = 4
-    figure, axes = plt.subplots((count + cols - 1) // cols, cols, figsize=(4 * cols, 3.2 * ((count + cols - 1) // cols)),
-                                squeeze=False)
+    rows = (count + cols - 1) // cols
+    figure, axes = _figure(4 * cols, 3.2 * rows, rows, cols, Margins(left=0.75, bottom=0.5, top=0.6, width_gap=0.2,
+                                                                        height_gap=0.35), sharex=True, sharey=True)
     joints = np.column_stack([columns[f"mechanics.joint.{j}"] for j in ("theta1", "theta2", "theta3", "a3", "theta4")])
     for axis, t, label in zip(axes.flat, times, labels):
         index = min(np.searchsorted(columns["time"], t - 1e-9), len(columns["time"]) - 1)
@@ -146,7 +215,12 @@ def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: 
         axis.set_ylim(-2500, 7000)
         axis.set_aspect("equal")
         axis.grid(True, alpha=0.3)
-        axis.set_xlabel("x in the attachment plane [mm]", fontsize="x-small")
+    for column in range(cols):
+        lowest = axes[(count - 1 - column) // cols, column] if column < count else None
+        if lowest is not None:
+            lowest.xaxis.set_tick_params(labelbottom=True)  # a panel above an empty place shows the scale
+            lowest.set_xlabel("x in the attachment plane [mm]", fontsize="x-small")
+    for axis in axes[:, 0]:
         axis.set_ylabel("z [mm]", fontsize="x-small")
     for axis in list(axes.flat)[count:]:
         axis.axis("off")
@@ -155,7 +229,7 @@ def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: 
 
 
 def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
-    figure, (xz, error) = plt.subplots(2, 1, figsize=(9, 7), height_ratios=(2, 1))
+    figure, ((xz,), (error,)) = _figure(9, 7, 2, 1, height_ratios=(2, 1))
     radius = np.hypot(columns["mechanics.tip.x"], columns["mechanics.tip.y"])
     planned = np.hypot(columns["plan.tip.x"], columns["plan.tip.y"])
     xz.plot(planned * 1000.0, columns["plan.tip.z"] * 1000.0, "--", color="tab:red", label="plan")
@@ -170,8 +244,8 @@ def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
     xz.grid(True, alpha=0.3)
     xz.set_title(f"{title}: bucket tip path")
     for axis, label in (("x", "x"), ("z", "z")):
-        error.plot(columns["time"], (columns[f"mechanics.tip.{axis}"] - columns[f"plan.tip.{axis}"]) * 1000.0,
-                   label=f"error in {label}")
+        _series(error, columns["time"], (columns[f"mechanics.tip.{axis}"] - columns[f"plan.tip.{axis}"]) * 1000.0,
+                label=f"error in {label}")
     error.set_xlabel("time [s]")
     error.set_ylabel("tip error [mm]")
     error.legend(fontsize="small")
@@ -180,10 +254,10 @@ def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
 
 
 def _run_cylinders(columns, plan: Plan, path: Path, title: str) -> Path:
-    figure, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+    figure, axes = _figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
     for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
-        axis.plot(plan.time, plan.actuators[:, index] * 1000.0, "--", color="0.4", label="reference")
-        axis.plot(columns["time"], columns[f"mechanics.{name}.length"] * 1000.0, color=f"C{index}", label="actual")
+        _series(axis, plan.time, plan.actuators[:, index] * 1000.0, "--", color="0.4", label="reference")
+        _series(axis, columns["time"], columns[f"mechanics.{name}.length"] * 1000.0, color=f"C{index}", label="actual")
         axis.set_title(f"{name} cylinder", fontsize="medium")
         axis.set_ylabel("length [mm]")
         axis.grid(True, alpha=0.3)
@@ -196,16 +270,16 @@ def _run_cylinders(columns, plan: Plan, path: Path, title: str) -> Path:
 
 def _run_joints(columns, plan: Plan, path: Path, title: str) -> Path:
     """The joint angles against the plan's (dashed), the telescope's a3 below."""
-    figure, (angles, arm) = plt.subplots(2, 1, figsize=(9, 6), sharex=True, height_ratios=(3, 1))
+    figure, ((angles,), (arm,)) = _figure(9, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
     for index, (label, column) in enumerate(zip(JOINT_LABELS, (0, 1, 2, 4))):
         name = ("theta1", "theta2", "theta3", "theta4")[index]
-        angles.plot(plan.time, np.degrees(plan.joints[:, column]), "--", color=f"C{index}", linewidth=0.9)
-        angles.plot(columns["time"], np.degrees(columns[f"mechanics.joint.{name}"]), color=f"C{index}", label=label)
+        _series(angles, plan.time, np.degrees(plan.joints[:, column]), "--", color=f"C{index}", linewidth=0.9)
+        _series(angles, columns["time"], np.degrees(columns[f"mechanics.joint.{name}"]), color=f"C{index}", label=label)
     angles.plot([], [], "--", color="0.4", linewidth=0.9, label="plan")
     angles.set_ylabel("joint angle [deg]")
     angles.legend(fontsize="x-small", ncol=5)
-    arm.plot(plan.time, plan.joints[:, 3] * 1000.0, "--", color="tab:purple", linewidth=0.9)
-    arm.plot(columns["time"], columns["mechanics.joint.a3"] * 1000.0, color="tab:purple")
+    _series(arm, plan.time, plan.joints[:, 3] * 1000.0, "--", color="tab:purple", linewidth=0.9)
+    _series(arm, columns["time"], columns["mechanics.joint.a3"] * 1000.0, color="tab:purple")
     arm.set_ylabel("$a_3$ [mm]")
     arm.set_xlabel("time [s]")
     for axis in (angles, arm):
@@ -228,23 +302,23 @@ def _soil(columns, path: Path, title: str) -> Path:
 
 def _stacked(columns, panels, path: Path, title: str) -> Path:
     """Panels over a shared time axis; each panel: (y label, [(column, scale, legend label or None)])."""
-    figure, axes = plt.subplots(len(panels), 1, figsize=(8, 2.5 * len(panels)), sharex=True)
-    for axis, (ylabel, curves) in zip(axes, panels):
+    figure, axes = _figure(8, 2.5 * len(panels), len(panels), 1, Margins(height_gap=0.2), sharex=True)
+    for (axis,), (ylabel, curves) in zip(axes, panels):
         for column, scale, label in curves:
-            axis.plot(columns["time"], columns[column] * scale, label=label)
+            _series(axis, columns["time"], columns[column] * scale, label=label)
         if any(label for _, _, label in curves):
             axis.legend(fontsize="small")
         axis.set_ylabel(ylabel)
         axis.grid(True, alpha=0.3)
-    axes[-1].set_xlabel("time [s]")
-    axes[0].set_title(title)
+    axes[-1, 0].set_xlabel("time [s]")
+    axes[0, 0].set_title(title)
     return _save(figure, path)
 
 
-def _series(time, names, columns, scale: float, ylabel: str, path: Path, title: str) -> Path:
-    figure, axis = plt.subplots(figsize=(9, 5))
+def _curves(time, names, columns, scale: float, ylabel: str, path: Path, title: str) -> Path:
+    figure, ((axis,),) = _figure(9, 5)
     for column, label in names:
-        axis.plot(time, columns[column] * scale, label=label)
+        _series(axis, time, columns[column] * scale, label=label)
     axis.set_xlabel("time [s]")
     axis.set_ylabel(ylabel)
     axis.grid(True, alpha=0.3)
@@ -257,10 +331,12 @@ def reference_figure(time: np.ndarray, tip_distance_mm: np.ndarray, pressure_dif
                      path: Path, title: str) -> Path:
     """The co-simulation against its monolithic reference over time: the tip's distance and the
     largest port-pressure difference of any port (log scales: they span decades)."""
-    figure, (tip, pressure) = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
-    tip.semilogy(time, np.maximum(tip_distance_mm, 1e-6), color="tab:blue")
+    figure, ((tip,), (pressure,)) = _figure(9, 5.5, 2, 1, Margins(left=1.0, height_gap=0.2), sharex=True)
+    _series(tip, time, np.maximum(tip_distance_mm, 1e-6), color="tab:blue")
+    tip.set_yscale("log")
     tip.set_ylabel("tip distance [mm]")
-    pressure.semilogy(time, np.maximum(pressure_difference_bar, 1e-6), color="tab:red")
+    _series(pressure, time, np.maximum(pressure_difference_bar, 1e-6), color="tab:red")
+    pressure.set_yscale("log")
     pressure.set_ylabel("largest port pressure\ndifference [bar]")
     pressure.set_xlabel("time [s]")
     for axis in (tip, pressure):
