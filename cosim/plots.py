@@ -170,25 +170,33 @@ def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str |
     axis.plot(cylinders[:, 0], cylinders[:, 1], "-", color=shade, linewidth=4, alpha=0.5, solid_capstyle="butt")
 
 
+RUN_FIGURES = ("snapshots", "tip_path_xz", "cylinder_lengths", "joint_angles", "pressures", "pump", "soil_payload")
+
+
 def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
-                kin: Kinematics | None = None, ground: tuple[np.ndarray, np.ndarray] | None = None) -> list[Path]:
-    """The co-simulation's figures: tip path against the plan, cylinders against their references,
-    joint angles, pressures, pump, soil and payload; with phases, the machine at every phase's end."""
+                kin: Kinematics | None = None, ground: tuple[np.ndarray, np.ndarray] | None = None,
+                names: tuple[str, ...] = RUN_FIGURES) -> list[Path]:
+    """The co-simulation's figures (names: those of RUN_FIGURES to draw): tip path against the
+    plan, cylinders against their references, joint angles, pressures, pump, soil and payload;
+    with phases and kin, the machine at every phase's end."""
     directory.mkdir(parents=True, exist_ok=True)
-    time = columns["time"]
-    snapshots = []
-    if kin is not None and len(plan.phase_names) > 1:
-        snapshots.append(_snapshots(columns, plan, kin, ground, directory / "snapshots.png", title))
-    return snapshots + [
-        _run_tip_path(columns, plan, directory / "tip_path_xz.png", title),
-        _run_cylinders(columns, plan, directory / "cylinder_lengths.png", title),
-        _run_joints(columns, plan, directory / "joint_angles.png", title),
-        _curves(time, [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
-                + [("hydraulics.pump.pressure", "pump")], columns, 1e-5, "pressure [bar]",
-                directory / "pressures.png", f"{title}: chamber and pump pressures"),
-        _pump(columns, directory / "pump.png", title),
-        _soil(columns, directory / "soil_payload.png", title),
-    ]
+    pressures = [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
+    draw = {
+        "snapshots": lambda path: _snapshots(columns, plan, kin, ground, path, title),
+        "tip_path_xz": lambda path: _run_tip_path(columns, plan, path, title),
+        "cylinder_lengths": lambda path: _run_cylinders(columns, plan, path, title),
+        "joint_angles": lambda path: _run_joints(columns, plan, path, title),
+        "pressures": lambda path: _curves(columns["time"], pressures + [("hydraulics.pump.pressure", "pump")], columns,
+                                          1e-5, "pressure [bar]", path, f"{title}: chamber and pump pressures"),
+        "pump": lambda path: _pump(columns, path, title),
+        "soil_payload": lambda path: _soil(columns, path, title),
+    }
+    unknown = set(names) - set(draw)
+    if unknown:
+        raise ValueError(f"no run figure named {sorted(unknown)[0]!r}: one of {', '.join(RUN_FIGURES)}")
+    with_snapshots = kin is not None and len(plan.phase_names) > 1
+    return [draw[name](directory / f"{name}.png") for name in RUN_FIGURES
+            if name in names and (name != "snapshots" or with_snapshots)]
 
 
 def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: str) -> Path:

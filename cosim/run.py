@@ -10,7 +10,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__
-from .kinematics import default as default_kinematics
+from .figure_worker import FigureWorker
 from .machine import ACTUATORS, load_machine
 from .master import (CoSimulation, ParameterError, RunResult, Settings, UnpackedFMUs, console_progress,
                      resolve_parameters)
@@ -176,9 +176,8 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
                  progress: bool = True, reference: bool = False) -> tuple[Path, dict[str, Any]]:
     """The scenario's run into out (default results/<name>/); with reference, its monolithic
     reference too (cosim.monolithic, written as timeseries_reference.csv) and the co-simulation's
-    coupling error against it in summary.json and figures/coupling_error.png."""
-    from .plots import reference_figure, run_figures
-
+    coupling error against it in summary.json and figures/coupling_error.png. The figures are
+    drawn by a cosim.figure_worker, which imports the plotting modules while the FMUs step."""
     scenario = load_scenario(scenario_file)
     if reference and scenario.run.algorithm == ALGORITHM:
         raise ValueError(f"{scenario_file}: run.algorithm = \"{ALGORITHM}\" is the reference itself: --reference "
@@ -187,6 +186,12 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
     parameters = checked_parameters(scenario, system, assignments)
     plan = plan_scenario(scenario)
     target = out or root / "results" / scenario.name
+    with FigureWorker() as figures:
+        return target, _simulate_and_write(scenario, plan, system, parameters, target, figures, progress, reference)
+
+
+def _simulate_and_write(scenario: Scenario, plan: Plan, system: System, parameters: dict[str, float], target: Path,
+                        figures: FigureWorker, progress: bool, reference: bool) -> dict[str, Any]:
     result = simulate(scenario, plan, system, parameters, console_progress(scenario.name) if progress else None)
     report = summary(scenario, plan, system, result, parameters)
     monolithic = None
@@ -197,21 +202,23 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
         report = {**report, **coupling_error(result, monolithic, plan, system),
                   "reference": {"algorithm": ALGORITHM, "tolerance": monolithic.settings.tolerance,
                                 "wall_time_s": monolithic.wall_time, **monolithic.integrator}}
-    columns = _columns(result, plan)
+    columns = timeseries_columns(result, plan)
+    ground = ground_profile(result.parameters[system.instance_of(MECHANICS)])
     with output_directory(target) as staging:
-        write_csv(staging / "timeseries.csv", columns)
-        write_json(staging / "summary.json", report)
-        run_figures(columns, plan, staging / "figures", scenario.name, default_kinematics(),
-                    ground_profile(result.parameters[system.instance_of(MECHANICS)]))
+        with figures.drawing(columns, plan, staging / "figures", scenario.name, ground):
+            write_csv(staging / "timeseries.csv", columns)
+            write_json(staging / "summary.json", report)
         if monolithic is not None:
-            write_csv(staging / "timeseries_reference.csv", _columns(monolithic, plan))
+            from .plots import reference_figure
+
+            write_csv(staging / "timeseries_reference.csv", timeseries_columns(monolithic, plan))
             reference_figure(result.time, tip_distance(result, monolithic, system.instance_of(MECHANICS)),
                              np.max(pressure_difference(result, monolithic, system.instance_of(HYDRAULICS)), axis=1),
                              plan, staging / "figures" / "coupling_error.png", scenario.name)
-    return target, report
+    return report
 
 
-def _columns(result: RunResult, plan: Plan) -> dict[str, np.ndarray]:
+def timeseries_columns(result: RunResult, plan: Plan) -> dict[str, np.ndarray]:
     """timeseries.csv's columns: time, every output, the planned tip."""
     columns = {"time": result.time, **result.columns}
     for axis, index in (("x", 0), ("y", 1), ("z", 2)):
