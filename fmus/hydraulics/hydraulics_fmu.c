@@ -69,6 +69,10 @@ typedef struct {
     double gamma_h;
     double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT]; /* I - gamma_h J of the stiff block, LU */
     int pivot[STIFF_STATE_COUNT];
+    /* Where the factors are not zero: row i of L at columns lower[i][0..lower_count[i]), of U
+     * right of the diagonal at upper[i][0..upper_count[i]). */
+    unsigned char lower[STIFF_STATE_COUNT][STIFF_STATE_COUNT], upper[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
+    int lower_count[STIFF_STATE_COUNT], upper_count[STIFF_STATE_COUNT];
 } integration;
 
 static void rates(void *context, double t, const double *x, double *dxdt)
@@ -77,20 +81,31 @@ static void rates(void *context, double t, const double *x, double *dxdt)
     hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, NULL);
 }
 
-static int factor(void *context, double t, const double *x, double gamma_h)
+/* The stiff block is sparse: a chamber's row holds its own pressure, its section's other port
+ * (leakage, cross-port relief), the pump pressure and the LS signal's lead chamber (meter-in of the
+ * fed port), the pump's rows the pump pressure, flow and the lead. Of the 144 entries of the LU
+ * factors about a quarter are not zero (bench/hydraulics.py prints how many), so the elimination
+ * and the substitutions skip the zeros: the same operations on the same numbers as a dense LU with
+ * partial pivoting, a third of the work. */
+static int factor(void *context, double t, const double *x, double gamma_h, double *dxdt)
 {
     integration *in = context;
-    double dxdt[STATE_COUNT];
+    double rates_at_x[STATE_COUNT];
     stiff_jacobian jacobian;
-    int i, j, k;
-    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, &jacobian);
+    int i, j, k, n;
+    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x,
+                    dxdt != NULL ? dxdt : rates_at_x, NULL, &jacobian);
     in->gamma_h = gamma_h;
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
         for (j = 0; j < STIFF_STATE_COUNT; j++) {
             in->lu[i][j] = (i == j ? 1.0 : 0.0) - gamma_h * jacobian[i][j];
+            if (!isfinite(in->lu[i][j])) {
+                return 1; /* a dense LU would spread it as NaN: singular all the same */
+            }
         }
     }
-    /* Doolittle LU with partial pivoting, in place. */
+    /* Doolittle LU with partial pivoting, in place; a row whose multiplier is zero is left as it is,
+     * and a pivot row updates the others only where it is not zero. */
     for (k = 0; k < STIFF_STATE_COUNT; k++) {
         int best = k;
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
@@ -99,7 +114,7 @@ static int factor(void *context, double t, const double *x, double gamma_h)
             }
         }
         in->pivot[k] = best;
-        if (!(fabs(in->lu[best][k]) > 0.0) || !isfinite(in->lu[best][k])) {
+        if (!(fabs(in->lu[best][k]) > 0.0)) {
             return 1;
         }
         if (best != k) {
@@ -109,12 +124,30 @@ static int factor(void *context, double t, const double *x, double gamma_h)
                 in->lu[best][j] = swap;
             }
         }
-        for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            const double multiplier = in->lu[i][k] /= in->lu[k][k];
-            for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
-                in->lu[i][j] -= multiplier * in->lu[k][j];
+        n = 0;
+        for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
+            if (in->lu[k][j] != 0.0) {
+                in->upper[k][n++] = (unsigned char)j;
             }
         }
+        in->upper_count[k] = n;
+        for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
+            const double multiplier = in->lu[i][k] /= in->lu[k][k];
+            if (multiplier != 0.0) {
+                for (j = 0; j < n; j++) {
+                    in->lu[i][in->upper[k][j]] -= multiplier * in->lu[k][in->upper[k][j]];
+                }
+            }
+        }
+    }
+    for (i = 0; i < STIFF_STATE_COUNT; i++) {
+        n = 0;
+        for (j = 0; j < i; j++) {
+            if (in->lu[i][j] != 0.0) {
+                in->lower[i][n++] = (unsigned char)j;
+            }
+        }
+        in->lower_count[i] = n;
     }
     return 0;
 }
@@ -125,7 +158,7 @@ static void solve(void *context, double *x)
     const hydraulic_parameters *p = &in->model->parameters;
     const double omega = p->spool_frequency, gh = in->gamma_h;
     int i, j, s;
-    /* Stiff block: forward and back substitution. */
+    /* Stiff block: forward and back substitution over the factors' nonzeros. */
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
         const int row = in->pivot[i];
         if (row != i) {
@@ -135,13 +168,13 @@ static void solve(void *context, double *x)
         }
     }
     for (i = 1; i < STIFF_STATE_COUNT; i++) {
-        for (j = 0; j < i; j++) {
-            x[i] -= in->lu[i][j] * x[j];
+        for (j = 0; j < in->lower_count[i]; j++) {
+            x[i] -= in->lu[i][in->lower[i][j]] * x[in->lower[i][j]];
         }
     }
     for (i = STIFF_STATE_COUNT - 1; i >= 0; i--) {
-        for (j = i + 1; j < STIFF_STATE_COUNT; j++) {
-            x[i] -= in->lu[i][j] * x[j];
+        for (j = 0; j < in->upper_count[i]; j++) {
+            x[i] -= in->lu[i][in->upper[i][j]] * x[in->upper[i][j]];
         }
         x[i] /= in->lu[i][i];
     }

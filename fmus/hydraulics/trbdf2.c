@@ -90,6 +90,7 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
     double t = t0, h;
     long steps = 0;
     size_t i, controlled = 0;
+    int have_f0 = 0; /* f0 = f(t, x) is known: the first factorisation gives it */
 
     if (n > TRBDF2_MAX_STATES) {
         snprintf(why, why_size, "TR-BDF2: %zu states, at most %d supported", n, TRBDF2_MAX_STATES);
@@ -100,8 +101,6 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
     }
     h = work->step > 0.0 ? work->step : t1 - t0;
     h = fmin(h, settings->max_step);
-    system->rates(context, t, x, f0);
-    work->evaluations++;
 
     while (t < t1) {
         const double remaining = t1 - t;
@@ -126,11 +125,13 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
             weight[i] = atol > 0.0 ? 1.0 / (atol + rtol * fabs(x[i])) : 0.0;
         }
         work->factorizations++;
-        if (system->factor(context, t, x, D * h)) {
+        if (system->factor(context, t, x, D * h, have_f0 ? NULL : f0)) {
+            have_f0 = 1;
             work->newton_failures++;
             h *= NEWTON_FAILURE_FACTOR;
             continue;
         }
+        have_f0 = 1;
 
         /* Trapezoidal stage to t + gamma h; predictor: Euler. */
         for (i = 0; i < n; i++) {

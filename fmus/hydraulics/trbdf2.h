@@ -18,8 +18,9 @@ typedef struct {
     /* dx/dt at (t, x). */
     void (*rates)(void *context, double t, const double *x, double *dxdt);
     /* Build and factor the Newton matrix I - gamma_h J(t, x) (J exact or approximate); returns
-     * nonzero when it is singular. */
-    int (*factor)(void *context, double t, const double *x, double gamma_h);
+     * nonzero when it is singular. When dxdt is not NULL, dx/dt at (t, x) goes there as well
+     * (singular or not): the Jacobian's evaluation gives it, and a call's first step needs it. */
+    int (*factor)(void *context, double t, const double *x, double gamma_h, double *dxdt);
     /* x <- (I - gamma_h J)^-1 x with the last factorisation. */
     void (*solve)(void *context, double *x);
 } trbdf2_system;
