@@ -34,12 +34,15 @@ static double clamp(double x, double lo, double hi)
 /* Sharp-edged orifice, Q = Cd A sqrt(2 |dp| / rho) sign(dp), with a laminar core below the
  * transition pressure dp_t (Simscape Fluids' orifice regularisation):
  *     Q = Cd A sqrt(2 / rho) dp / (dp^2 + dp_t^2)^(1/4).
- * Returns the pressure factor dp / (dp^2 + dp_t^2)^(1/4) (sqrt(Pa)) and its slope, finite at dp = 0. */
+ * Returns the pressure factor dp / (dp^2 + dp_t^2)^(1/4) (sqrt(Pa)) and, when slope is not NULL
+ * (the rates alone do not need it, and it costs two divisions), its slope, finite at dp = 0. */
 static double orifice_root(double dp, double transition, double *slope)
 {
     const double s = dp * dp + transition * transition;
     const double quarter_power = sqrt(sqrt(s));
-    *slope = (1.0 - 0.5 * dp * dp / s) / quarter_power;
+    if (slope != NULL) {
+        *slope = (1.0 - 0.5 * dp * dp / s) / quarter_power;
+    }
     return dp / quarter_power;
 }
 
@@ -47,7 +50,9 @@ static double orifice_root(double dp, double transition, double *slope)
 static double check_orifice_root(double dp, double transition, double *slope)
 {
     if (dp <= 0.0) {
-        *slope = 0.0;
+        if (slope != NULL) {
+            *slope = 0.0;
+        }
         return 0.0;
     }
     return orifice_root(dp, transition, slope);
@@ -94,10 +99,12 @@ static double metering_opening_slope(double spool, double overlap)
  * as the lever leaves neutral and is continuous in the spool position. */
 static double ls_pickup(double spool, double overlap)
 {
+    double pickup;
     if (overlap <= 0.0) {
         return spool != 0.0 ? 1.0 : 0.0;
     }
-    return fmin(fabs(spool) / overlap, 1.0);
+    pickup = fabs(spool) / overlap;
+    return pickup < 1.0 ? pickup : 1.0; /* fmin's value (NaN included) without its call */
 }
 
 static double ls_pickup_slope(double spool, double overlap)
@@ -126,15 +133,17 @@ static double ls_pickup_slope(double spool, double overlap)
  * from the 1 ms run's (0.65 mm with the air; studies/sensitivity.py).
  * Below 1/1000 of a (where only the round-off of an implicit step can bring a pressure) beta_e is
  * held at its value there, so that a pressure that overshot zero still rises with its inflow.
- * Returns beta_e and d(beta_e)/dp. */
+ * Returns beta_e and, when slope is not NULL, d(beta_e)/dp. */
 static double effective_bulk_modulus(double pressure, double beta, double air_at_tank, double *slope)
 {
     const double floor = 1e-3 * air_at_tank;
     const double p = pressure > floor ? pressure : floor;
     const double numerator = p * p + air_at_tank * p, denominator = p * p / beta + air_at_tank;
-    *slope = pressure > floor ? ((2.0 * p + air_at_tank) * denominator - numerator * 2.0 * p / beta)
-                                    / (denominator * denominator)
-                              : 0.0;
+    if (slope != NULL) {
+        *slope = pressure > floor ? ((2.0 * p + air_at_tank) * denominator - numerator * 2.0 * p / beta)
+                                        / (denominator * denominator)
+                                  : 0.0;
+    }
     return numerator / denominator;
 }
 
@@ -186,7 +195,9 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
     const double omega = p->spool_frequency;
     const double air_at_tank = p->air_fraction * tank; /* a = R p0 */
     double ls = tank, ls_weight = 0.0, throttling = 0.0;
-    double root, root_slope, metering_slope_sum = 0.0, delivered = 0.0;
+    /* the orifices' slopes, computed only for the partials (0 in the rates alone) */
+    double root, root_slope = 0.0, metering_slope_sum = 0.0, delivered = 0.0;
+    double *const orifice_slope = want_slopes ? &root_slope : NULL;
     int lead = -1;         /* the chamber whose pressure is the LS signal (-1: none above tank) */
     int lead_section = -1; /* and its section */
     int s, c, i, k;
@@ -223,7 +234,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
         dxdt[X_SPOOL_RATE + s] =
             omega * omega * (clamp(u->command[s], -1.0, 1.0) - spool) - 2.0 * p->spool_damping * omega * spool_rate;
         opening[s] = metering_opening(spool, p->spool_overlap);
-        opening_slope[s] = metering_opening_slope(spool, p->spool_overlap);
+        opening_slope[s] = want_slopes ? metering_opening_slope(spool, p->spool_overlap) : 0.0;
         conductance[s] = p->discharge_coefficient * p->metering_area[s] * root_2_over_rho;
         fed[s] = CHAMBER(s, spool >= 0.0 ? SIDE_A : SIDE_B);
         drained[s] = CHAMBER(s, spool >= 0.0 ? SIDE_B : SIDE_A);
@@ -233,7 +244,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
         if (load > ls) {
             ls = load;
             ls_weight = pickup;
-            ls_spool_slope = ls_pickup_slope(spool, p->spool_overlap) * (x[fed[s]] - tank);
+            ls_spool_slope = want_slopes ? ls_pickup_slope(spool, p->spool_overlap) * (x[fed[s]] - tank) : 0.0;
             lead = fed[s];
             lead_section = s;
         }
@@ -242,7 +253,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
 
     /* Meter-in, post-compensated (LUDV): Q_i = Cd A_i sqrt(2 (p_pump - p_LS) / rho), one drop for
      * all sections; the compensator doubles as the load-holding check (no flow back to the pump). */
-    root = check_orifice_root(x[X_PUMP_PRESSURE] - ls, transition, &root_slope);
+    root = check_orifice_root(x[X_PUMP_PRESSURE] - ls, transition, orifice_slope);
     for (s = 0; s < SECTION_COUNT; s++) {
         const double gain = conductance[s] * fabs(opening[s]);
         const double q = gain * root;
@@ -273,7 +284,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
     for (s = 0; s < SECTION_COUNT; s++) {
         const double gain = p->meter_out_area_ratio * conductance[s] * fabs(opening[s]);
         const double drop = x[drained[s]] - tank;
-        const double outlet_root = orifice_root(drop, transition, &root_slope);
+        const double outlet_root = orifice_root(drop, transition, orifice_slope);
         const double q = gain * outlet_root;
         const double q_spool = p->meter_out_area_ratio * conductance[s] * opening_slope[s] * outlet_root;
         flow[drained[s]] -= q;
@@ -287,7 +298,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
     /* Anti-cavitation (make-up) check valve on every port, from the tank. */
     for (i = 0; i < CHAMBER_COUNT; i++) {
         const double gain = p->discharge_coefficient * p->anti_cavitation_area * root_2_over_rho;
-        const double q = gain * check_orifice_root(tank - x[i], transition, &root_slope);
+        const double q = gain * check_orifice_root(tank - x[i], transition, orifice_slope);
         flow[i] += q;
         SLOPE(i, i, -gain * root_slope);
         throttling += (tank - x[i]) * q;
@@ -413,7 +424,7 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
         const double gain = p->pump_line_volume / (p->bulk_modulus * p->pump_time_constant);
         const double target_drop = clamp(p->relief_pressure - ls, 0.0, p->ls_margin);
         const double target_pressure = ls + target_drop;
-        const double target_root = check_orifice_root(target_drop, transition, &root_slope);
+        const double target_root = check_orifice_root(target_drop, transition, orifice_slope);
         /* d(target_drop)/d(p_LS) is -1 where the cut-off holds the set point at the relief setting */
         const double cut_off = target_drop > 0.0 && target_drop < p->ls_margin;
         const double target_slope = cut_off ? 0.0 : 1.0; /* d(target pressure)/d(p_LS) */
@@ -450,8 +461,9 @@ static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, do
 
     /* Pressure build-up in every volume (Merritt), with the oil's effective bulk modulus. */
     for (i = 0; i < VOLUMES; i++) {
-        double beta_slope;
-        const double beta = effective_bulk_modulus(x[i], p->bulk_modulus, air_at_tank, &beta_slope);
+        double beta_slope = 0.0;
+        const double beta = effective_bulk_modulus(x[i], p->bulk_modulus, air_at_tank,
+                                                   want_slopes ? &beta_slope : NULL);
         const double stiffness = beta / volume[i];
         dxdt[i] = stiffness * flow[i];
         if (jacobian != NULL) {
