@@ -84,9 +84,9 @@ static void rates(void *context, double t, const double *x, double *dxdt)
 /* The stiff block is sparse: a chamber's row holds its own pressure, its section's other port
  * (leakage, cross-port relief), the pump pressure and the LS signal's lead chamber (meter-in of the
  * fed port), the pump's rows the pump pressure, flow and the lead. Of the 144 entries of the LU
- * factors about a quarter are not zero (bench/hydraulics.py prints how many), so the elimination
+ * factors 29 are not zero on the dig cycle (bench/hydraulics.py prints the mean), so the elimination
  * and the substitutions skip the zeros: the same operations on the same numbers as a dense LU with
- * partial pivoting, a third of the work. */
+ * partial pivoting (the results agree bit for bit), a fifth of the multiplications and divisions. */
 static int factor(void *context, double t, const double *x, double gamma_h, double *dxdt)
 {
     integration *in = context;
@@ -96,25 +96,32 @@ static int factor(void *context, double t, const double *x, double gamma_h, doub
     hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x,
                     dxdt != NULL ? dxdt : rates_at_x, NULL, &jacobian);
     in->gamma_h = gamma_h;
-    for (i = 0; i < STIFF_STATE_COUNT; i++) {
-        for (j = 0; j < STIFF_STATE_COUNT; j++) {
-            in->lu[i][j] = (i == j ? 1.0 : 0.0) - gamma_h * jacobian[i][j];
-            if (!isfinite(in->lu[i][j])) {
-                return 1; /* a dense LU would spread it as NaN: singular all the same */
+    {
+        int finite = 1;
+        for (i = 0; i < STIFF_STATE_COUNT; i++) {
+            for (j = 0; j < STIFF_STATE_COUNT; j++) {
+                in->lu[i][j] = -gamma_h * jacobian[i][j];
+                finite &= isfinite(in->lu[i][j]) != 0;
             }
+            in->lu[i][i] += 1.0; /* the same rounding as 1 - gamma_h J_ii */
+        }
+        if (!finite) {
+            return 1; /* a dense LU would spread it as NaN: singular all the same */
         }
     }
-    /* Doolittle LU with partial pivoting, in place; a row whose multiplier is zero is left as it is,
-     * and a pivot row updates the others only where it is not zero. */
+    /* Doolittle LU with partial pivoting, in place; a row whose entry in the pivot column is zero
+     * is left as it is, and a pivot row updates the others only where it is not zero. */
     for (k = 0; k < STIFF_STATE_COUNT; k++) {
         int best = k;
+        double largest = fabs(in->lu[k][k]);
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            if (fabs(in->lu[i][k]) > fabs(in->lu[best][k])) {
+            if (fabs(in->lu[i][k]) > largest) {
                 best = i;
+                largest = fabs(in->lu[i][k]);
             }
         }
         in->pivot[k] = best;
-        if (!(fabs(in->lu[best][k]) > 0.0)) {
+        if (!(largest > 0.0)) {
             return 1;
         }
         if (best != k) {
@@ -132,8 +139,8 @@ static int factor(void *context, double t, const double *x, double gamma_h, doub
         }
         in->upper_count[k] = n;
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            const double multiplier = in->lu[i][k] /= in->lu[k][k];
-            if (multiplier != 0.0) {
+            if (in->lu[i][k] != 0.0) {
+                const double multiplier = in->lu[i][k] /= in->lu[k][k];
                 for (j = 0; j < n; j++) {
                     in->lu[i][in->upper[k][j]] -= multiplier * in->lu[k][in->upper[k][j]];
                 }

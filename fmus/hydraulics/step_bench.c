@@ -4,12 +4,16 @@
  *
  *     hydraulics_step_bench METHOD RTOL INPUT OUTPUT NAME...
  *
- * METHOD: trbdf2 | cvode-dq (CVODE BDF, dense, difference-quotient Jacobian) | cvode-jac (the
- * model's analytic Jacobian: the stiff block, the spools' constant 2x2 blocks) | cvode-keep (as
- * cvode-jac, but its history carried across the input jumps instead of a restart per step).
+ * METHOD: trbdf2 (or trbdf2-profile, below) | cvode-dq (CVODE BDF, dense, difference-quotient
+ * Jacobian) | cvode-jac (the model's analytic Jacobian: the stiff block, the spools' constant 2x2
+ * blocks) | cvode-keep (as cvode-jac, but its history carried across the input jumps instead of a
+ * restart per step).
  * INPUT (text): "dt K", a line of start values "name=value ...", then K lines of the inputs held
  * over each macro step: 5 commands (swing..bucket), 4 lengths, 4 velocities, swing speed.
  * OUTPUT (binary doubles): K wall times of the steps (s), then (K + 1) rows of the NAMEd outputs.
+ * It prints the integrator's counters summed over the run; for TR-BDF2 also the nonzeros of the
+ * stiff block's LU factors (diagonal included) at each macro step's end, outside the timing
+ * (METHOD trbdf2-profile: without them, so that a profile sees the FMU's own work only).
  *
  * It includes the FMU's source so that it can reach the model struct and its integrator glue;
  * the model is driven through its variable table and callbacks exactly as the framework does. */
@@ -80,6 +84,23 @@ static void hold_inputs(hydraulics *m, const double *u)
     m->inputs.swing_speed = u[INPUTS - 1];
 }
 
+/* Nonzeros of the stiff block's LU factors (diagonal included) at the model's state, for the
+ * Newton matrix of a step of dt: how sparse factor() finds them. */
+static int lu_nonzeros(hydraulics *m, double t, double dt)
+{
+    integration in;
+    int i, count = STIFF_STATE_COUNT;
+    in.model = m;
+    in.t_from = t;
+    if (factor(&in, t, m->x, (1.0 - 0.5 * sqrt(2.0)) * dt, NULL)) {
+        return 0;
+    }
+    for (i = 0; i < STIFF_STATE_COUNT; i++) {
+        count += in.lower_count[i] + in.upper_count[i];
+    }
+    return count;
+}
+
 static double now(void)
 {
     struct timespec ts;
@@ -135,7 +156,7 @@ int main(int argc, char **argv)
     FILE *in, *out;
     double dt, rtol, u[INPUTS], *seconds, *row;
     long k, steps;
-    int i, names, use_cvode, analytic, restart;
+    int i, names, use_cvode, analytic, restart, count_nonzeros;
     const fmu_variable **outputs;
     char why[512], token[256];
     SUNContext sun = NULL;
@@ -144,15 +165,17 @@ int main(int argc, char **argv)
     SUNMatrix matrix = NULL;
     SUNLinearSolver solver = NULL;
     cvode_context context;
-    long cvode_steps = 0, cvode_rhs = 0, cvode_jacobians = 0;
+    long cvode_steps = 0, cvode_rhs = 0, cvode_jacobians = 0, nonzeros = 0;
 
     if (argc < 6) {
-        fprintf(stderr, "usage: %s trbdf2|cvode-dq|cvode-jac RTOL INPUT OUTPUT NAME...\n", argv[0]);
+        fprintf(stderr, "usage: %s trbdf2|trbdf2-profile|cvode-dq|cvode-jac|cvode-keep RTOL INPUT OUTPUT NAME...\n",
+                argv[0]);
         return 2;
     }
     use_cvode = strncmp(argv[1], "cvode", 5) == 0;
     analytic = strcmp(argv[1], "cvode-jac") == 0 || strcmp(argv[1], "cvode-keep") == 0;
     restart = strcmp(argv[1], "cvode-keep") != 0;
+    count_nonzeros = strcmp(argv[1], "trbdf2-profile") != 0;
     rtol = atof(argv[2]);
     in = fopen(argv[3], "r");
     out = fopen(argv[4], "wb");
@@ -267,6 +290,7 @@ int main(int argc, char **argv)
                 return 1;
             }
             seconds[k] = now() - begin;
+            nonzeros += count_nonzeros ? lu_nonzeros(&model, t1, dt) : 0;
         }
         fmu_model_definition.evaluate(&model, t1);
         for (i = 0; i < names; i++) {
@@ -287,8 +311,9 @@ int main(int argc, char **argv)
         N_VDestroy(atol);
         SUNContext_Free(&sun);
     } else {
-        printf("steps %ld rejected %ld newton_failures %ld rhs %ld jacobians %ld\n", model.work.accepted,
-               model.work.rejected, model.work.newton_failures, model.work.evaluations, model.work.factorizations);
+        printf("steps %ld rejected %ld newton_failures %ld rhs %ld jacobians %ld lu_nonzeros %ld\n",
+               model.work.accepted, model.work.rejected, model.work.newton_failures, model.work.evaluations,
+               model.work.factorizations, nonzeros);
     }
     free(outputs);
     free(seconds);
