@@ -41,6 +41,27 @@
 #define NOMINAL_SPOOL_RATE 10.0
 #define NOMINAL_ENERGY 1e5
 
+/* Steps one Newton matrix may serve (trbdf2.h). On the dig-cycle replay of bench/hydraulics.py
+ * (35 s, 1 ms macro steps) a Newton matrix up to 10 steps old takes as few Newton iterations as a
+ * fresh one, and the error against a tight run stays that of a fresh matrix every step at rtol
+ * 1e-3, 1e-4 and 1e-5 (4.1e-4, 4.0e-4, 3.0e-4); 20 steps let it grow to 1.1e-3 at rtol 1e-3.
+ * Numbers in README.md, "Integrator". */
+#ifndef MAX_MATRIX_AGE
+#define MAX_MATRIX_AGE 10
+#endif
+
+/* The Newton matrix I - gamma_h J of the stiff block, LU-factored, kept with the model so that it
+ * can serve several steps (trbdf2.h, max_matrix_age). */
+typedef struct {
+    double gamma_h;
+    double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
+    int pivot[STIFF_STATE_COUNT];
+    /* Where the factors are not zero: row i of L at columns lower[i][0..lower_count[i]), of U
+     * right of the diagonal at upper[i][0..upper_count[i]). */
+    unsigned char lower[STIFF_STATE_COUNT][STIFF_STATE_COUNT], upper[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
+    int lower_count[STIFF_STATE_COUNT], upper_count[STIFF_STATE_COUNT];
+} newton_matrix;
+
 typedef struct {
     hydraulic_parameters parameters;
     /* the load the chamber pressures carry at the start, + pushes out / turns positive (N, N m) */
@@ -57,6 +78,7 @@ typedef struct {
      * velocity input (the length's rate) moves, and the circuit does not depend on the angle. */
     double length_rate[CYLINDER_COUNT], swing_angle_rate;
     trbdf2_work work;
+    newton_matrix matrix; /* valid where work.matrix_gamma_h says so */
 } hydraulics;
 
 /* ------------------------------------------------------------------------------------------------
@@ -65,14 +87,8 @@ typedef struct {
 
 typedef struct {
     const hydraulics *model;
-    double t_from; /* inputs held since */
-    double gamma_h;
-    double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT]; /* I - gamma_h J of the stiff block, LU */
-    int pivot[STIFF_STATE_COUNT];
-    /* Where the factors are not zero: row i of L at columns lower[i][0..lower_count[i]), of U
-     * right of the diagonal at upper[i][0..upper_count[i]). */
-    unsigned char lower[STIFF_STATE_COUNT][STIFF_STATE_COUNT], upper[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
-    int lower_count[STIFF_STATE_COUNT], upper_count[STIFF_STATE_COUNT];
+    newton_matrix *matrix; /* the model's */
+    double t_from;         /* inputs held since */
 } integration;
 
 static void rates(void *context, double t, const double *x, double *dxdt)
@@ -90,20 +106,21 @@ static void rates(void *context, double t, const double *x, double *dxdt)
 static int factor(void *context, double t, const double *x, double gamma_h, double *dxdt)
 {
     integration *in = context;
+    newton_matrix *matrix = in->matrix;
     double rates_at_x[STATE_COUNT];
     stiff_jacobian jacobian;
     int i, j, k, n;
     hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x,
                     dxdt != NULL ? dxdt : rates_at_x, NULL, &jacobian);
-    in->gamma_h = gamma_h;
+    matrix->gamma_h = gamma_h;
     {
         int finite = 1;
         for (i = 0; i < STIFF_STATE_COUNT; i++) {
             for (j = 0; j < STIFF_STATE_COUNT; j++) {
-                in->lu[i][j] = -gamma_h * jacobian[i][j];
-                finite &= isfinite(in->lu[i][j]) != 0;
+                matrix->lu[i][j] = -gamma_h * jacobian[i][j];
+                finite &= isfinite(matrix->lu[i][j]) != 0;
             }
-            in->lu[i][i] += 1.0; /* the same rounding as 1 - gamma_h J_ii */
+            matrix->lu[i][i] += 1.0; /* the same rounding as 1 - gamma_h J_ii */
         }
         if (!finite) {
             return 1; /* a dense LU would spread it as NaN: singular all the same */
@@ -113,36 +130,36 @@ static int factor(void *context, double t, const double *x, double gamma_h, doub
      * is left as it is, and a pivot row updates the others only where it is not zero. */
     for (k = 0; k < STIFF_STATE_COUNT; k++) {
         int best = k;
-        double largest = fabs(in->lu[k][k]);
+        double largest = fabs(matrix->lu[k][k]);
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            if (fabs(in->lu[i][k]) > largest) {
+            if (fabs(matrix->lu[i][k]) > largest) {
                 best = i;
-                largest = fabs(in->lu[i][k]);
+                largest = fabs(matrix->lu[i][k]);
             }
         }
-        in->pivot[k] = best;
+        matrix->pivot[k] = best;
         if (!(largest > 0.0)) {
             return 1;
         }
         if (best != k) {
             for (j = 0; j < STIFF_STATE_COUNT; j++) {
-                const double swap = in->lu[k][j];
-                in->lu[k][j] = in->lu[best][j];
-                in->lu[best][j] = swap;
+                const double swap = matrix->lu[k][j];
+                matrix->lu[k][j] = matrix->lu[best][j];
+                matrix->lu[best][j] = swap;
             }
         }
         n = 0;
         for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
-            if (in->lu[k][j] != 0.0) {
-                in->upper[k][n++] = (unsigned char)j;
+            if (matrix->lu[k][j] != 0.0) {
+                matrix->upper[k][n++] = (unsigned char)j;
             }
         }
-        in->upper_count[k] = n;
+        matrix->upper_count[k] = n;
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            if (in->lu[i][k] != 0.0) {
-                const double multiplier = in->lu[i][k] /= in->lu[k][k];
+            if (matrix->lu[i][k] != 0.0) {
+                const double multiplier = matrix->lu[i][k] /= matrix->lu[k][k];
                 for (j = 0; j < n; j++) {
-                    in->lu[i][in->upper[k][j]] -= multiplier * in->lu[k][in->upper[k][j]];
+                    matrix->lu[i][matrix->upper[k][j]] -= multiplier * matrix->lu[k][matrix->upper[k][j]];
                 }
             }
         }
@@ -150,11 +167,11 @@ static int factor(void *context, double t, const double *x, double gamma_h, doub
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
         n = 0;
         for (j = 0; j < i; j++) {
-            if (in->lu[i][j] != 0.0) {
-                in->lower[i][n++] = (unsigned char)j;
+            if (matrix->lu[i][j] != 0.0) {
+                matrix->lower[i][n++] = (unsigned char)j;
             }
         }
-        in->lower_count[i] = n;
+        matrix->lower_count[i] = n;
     }
     return 0;
 }
@@ -162,12 +179,13 @@ static int factor(void *context, double t, const double *x, double gamma_h, doub
 static void solve(void *context, double *x)
 {
     const integration *in = context;
+    const newton_matrix *matrix = in->matrix;
     const hydraulic_parameters *p = &in->model->parameters;
-    const double omega = p->spool_frequency, gh = in->gamma_h;
+    const double omega = p->spool_frequency, gh = matrix->gamma_h;
     int i, j, s;
     /* Stiff block: forward and back substitution over the factors' nonzeros. */
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
-        const int row = in->pivot[i];
+        const int row = matrix->pivot[i];
         if (row != i) {
             const double swap = x[i];
             x[i] = x[row];
@@ -175,15 +193,15 @@ static void solve(void *context, double *x)
         }
     }
     for (i = 1; i < STIFF_STATE_COUNT; i++) {
-        for (j = 0; j < in->lower_count[i]; j++) {
-            x[i] -= in->lu[i][in->lower[i][j]] * x[in->lower[i][j]];
+        for (j = 0; j < matrix->lower_count[i]; j++) {
+            x[i] -= matrix->lu[i][matrix->lower[i][j]] * x[matrix->lower[i][j]];
         }
     }
     for (i = STIFF_STATE_COUNT - 1; i >= 0; i--) {
-        for (j = 0; j < in->upper_count[i]; j++) {
-            x[i] -= in->lu[i][in->upper[i][j]] * x[in->upper[i][j]];
+        for (j = 0; j < matrix->upper_count[i]; j++) {
+            x[i] -= matrix->lu[i][matrix->upper[i][j]] * x[matrix->upper[i][j]];
         }
-        x[i] /= in->lu[i][i];
+        x[i] /= matrix->lu[i][i];
     }
     /* Spools: [1, -gh; gh w^2, 1 + 2 zeta w gh] per section, by Cramer's rule. */
     for (s = 0; s < SECTION_COUNT; s++) {
@@ -327,6 +345,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
                                                           : 0.0); /* energies: quadratures */
     }
     in.model = m;
+    in.matrix = &m->matrix;
     in.t_from = t_from;
     settings.relative_tolerance = tolerance;
     settings.absolute_tolerance = absolute;
@@ -337,6 +356,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
      * the dig cycle takes 1.01 steps per 1 ms macro step (README), and at rest the steps grow
      * without bound (max_step is infinite): a 1e6 s step with the valves open takes 14 ms. */
     settings.max_steps = 5000;
+    settings.max_matrix_age = MAX_MATRIX_AGE;
     return trbdf2_integrate(&hydraulic_system, &in, STATE_COUNT, m->x, t_from, t_to, &settings, &m->work, why,
                             why_size);
 }
@@ -772,7 +792,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(hydraulics),
-    .data_version = 3,
+    .data_version = 4,
     .default_experiment = {.start_time = 0.0, .stop_time = 35.0, .tolerance = 1e-4,
                            .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
     .validate = validate,

@@ -89,14 +89,16 @@ static void hold_inputs(hydraulics *m, const double *u)
 static int lu_nonzeros(hydraulics *m, double t, double dt)
 {
     integration in;
+    newton_matrix matrix;
     int i, count = STIFF_STATE_COUNT;
     in.model = m;
+    in.matrix = &matrix;
     in.t_from = t;
     if (factor(&in, t, m->x, (1.0 - 0.5 * sqrt(2.0)) * dt, NULL)) {
         return 0;
     }
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
-        count += in.lower_count[i] + in.upper_count[i];
+        count += matrix.lower_count[i] + matrix.upper_count[i];
     }
     return count;
 }
@@ -311,9 +313,9 @@ int main(int argc, char **argv)
         N_VDestroy(atol);
         SUNContext_Free(&sun);
     } else {
-        printf("steps %ld rejected %ld newton_failures %ld rhs %ld jacobians %ld lu_nonzeros %ld\n",
+        printf("steps %ld rejected %ld newton_failures %ld rhs %ld jacobians %ld refreshes %ld lu_nonzeros %ld\n",
                model.work.accepted, model.work.rejected, model.work.newton_failures, model.work.evaluations,
-               model.work.factorizations, nonzeros);
+               model.work.factorizations, model.work.matrix_refreshes, nonzeros);
     }
     free(outputs);
     free(seconds);

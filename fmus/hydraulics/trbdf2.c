@@ -10,7 +10,10 @@
  * non-stiff components and bounded for the stiff ones.
  *
  * Stage equations by simplified Newton with the matrix I - d h J(t, x) of the step's start (the
- * model's factor/solve). The stage derivatives are recovered from the converged stages,
+ * model's factor/solve), or of an earlier step's start (settings.max_matrix_age): a matrix of the
+ * same d h serves on while both stages converge within MATRIX_KEPT_ITERATIONS iterations; when a
+ * stage does not converge with an old matrix, the step is tried again with a fresh one before its
+ * size is cut. The stage derivatives are recovered from the converged stages,
  * f(z) = (z - psi) / (d h), which does not amplify the Newton error for stiff components. */
 #include "trbdf2.h"
 
@@ -29,6 +32,11 @@
  * given up after so many iterations or when an increment does not shrink. */
 #define NEWTON_TOLERANCE 0.03
 #define NEWTON_MAX_ITERATIONS 7
+/* An old Newton matrix serves the next step only if neither stage needed more iterations than
+ * this with it, and only for the same d h (within round-off: the last step of a call is cut to the
+ * call's end). */
+#define MATRIX_KEPT_ITERATIONS 2
+#define SAME_GAMMA_H 1e-9
 
 /* Step-size controller (order-3 estimate of an order-2 step): h_new = h * clamp(0.9 err^(-1/3)). */
 #define SAFETY 0.9
@@ -47,15 +55,18 @@ static double weighted_rms(size_t n, const double *v, const double *weight, size
     return controlled > 0 ? sqrt(sum / (double)controlled) : 0.0;
 }
 
-/* Solve z = psi + dh f(t, z) for z, from the guess in z. Returns 0 when converged. */
+/* Solve z = psi + dh f(t, z) for z, from the guess in z. Returns 0 when converged, with the
+ * iterations it took in *iterations. */
 static int newton(const trbdf2_system *system, void *context, size_t n, double t, double dh, const double *psi,
-                  double *z, double *f, const double *weight, size_t controlled, trbdf2_work *work)
+                  double *z, double *f, const double *weight, size_t controlled, trbdf2_work *work,
+                  int *iterations)
 {
     double delta[TRBDF2_MAX_STATES], previous = 0.0;
     size_t i;
     int iteration;
     for (iteration = 0; iteration < NEWTON_MAX_ITERATIONS; iteration++) {
         double norm;
+        *iterations = iteration + 1;
         system->rates(context, t, z, f);
         work->evaluations++;
         for (i = 0; i < n; i++) {
@@ -91,6 +102,7 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
     long steps = 0;
     size_t i, controlled = 0;
     int have_f0 = 0; /* f0 = f(t, x) is known: the first factorisation gives it */
+    int iterations_z, iterations_x1;
 
     if (n > TRBDF2_MAX_STATES) {
         snprintf(why, why_size, "TR-BDF2: %zu states, at most %d supported", n, TRBDF2_MAX_STATES);
@@ -108,6 +120,7 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
         const int last = h >= remaining;
         const double planned = h; /* before cutting the last step short: a fair guess for the next call */
         double error, factor;
+        int kept;
         if (last) {
             h = remaining;
         }
@@ -124,12 +137,23 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
             const double atol = settings->absolute_tolerance[i];
             weight[i] = atol > 0.0 ? 1.0 / (atol + rtol * fabs(x[i])) : 0.0;
         }
-        work->factorizations++;
-        if (system->factor(context, t, x, D * h, have_f0 ? NULL : f0)) {
-            have_f0 = 1;
-            work->newton_failures++;
-            h *= NEWTON_FAILURE_FACTOR;
-            continue;
+        /* The model's Newton matrix, kept from an earlier step while it serves (header), or new. */
+        kept = work->matrix_gamma_h > 0.0 && fabs(D * h - work->matrix_gamma_h) <= SAME_GAMMA_H * D * h &&
+               work->matrix_age < settings->max_matrix_age;
+        if (!kept) {
+            work->factorizations++;
+            work->matrix_gamma_h = 0.0;
+            if (system->factor(context, t, x, D * h, have_f0 ? NULL : f0)) {
+                have_f0 = 1;
+                work->newton_failures++;
+                h *= NEWTON_FAILURE_FACTOR;
+                continue;
+            }
+            work->matrix_gamma_h = D * h;
+            work->matrix_age = 0;
+        } else if (!have_f0) {
+            system->rates(context, t, x, f0);
+            work->evaluations++;
         }
         have_f0 = 1;
 
@@ -138,7 +162,12 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
             psi[i] = x[i] + D * h * f0[i];
             z[i] = x[i] + GAMMA * h * f0[i];
         }
-        if (newton(system, context, n, t + GAMMA * h, D * h, psi, z, fz, weight, controlled, work)) {
+        if (newton(system, context, n, t + GAMMA * h, D * h, psi, z, fz, weight, controlled, work, &iterations_z)) {
+            work->matrix_gamma_h = 0.0;
+            if (kept) {
+                work->matrix_refreshes++; /* the same step again with a fresh matrix */
+                continue;
+            }
             work->newton_failures++;
             h *= NEWTON_FAILURE_FACTOR;
             continue;
@@ -152,10 +181,18 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
             psi[i] = x[i] + W * h * (f0[i] + fz[i]);
             x1[i] = x[i] + (z[i] - x[i]) / GAMMA;
         }
-        if (newton(system, context, n, t + h, D * h, psi, x1, f1, weight, controlled, work)) {
+        if (newton(system, context, n, t + h, D * h, psi, x1, f1, weight, controlled, work, &iterations_x1)) {
+            work->matrix_gamma_h = 0.0;
+            if (kept) {
+                work->matrix_refreshes++;
+                continue;
+            }
             work->newton_failures++;
             h *= NEWTON_FAILURE_FACTOR;
             continue;
+        }
+        if (iterations_z > MATRIX_KEPT_ITERATIONS || iterations_x1 > MATRIX_KEPT_ITERATIONS) {
+            work->matrix_gamma_h = 0.0; /* converging slowly: a fresh matrix for the next step */
         }
         for (i = 0; i < n; i++) {
             f1[i] = (x1[i] - psi[i]) / (D * h);
@@ -171,6 +208,7 @@ int trbdf2_integrate(const trbdf2_system *system, void *context, size_t n, doubl
             continue;
         }
         work->accepted++;
+        work->matrix_age++;
         t = last ? t1 : t + h;
         for (i = 0; i < n; i++) {
             x[i] = x1[i];
