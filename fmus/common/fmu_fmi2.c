@@ -128,7 +128,11 @@ typedef struct {
     unsigned char *step_start; /* data_size: the struct at the start of the fmi2DoStep in progress */
     fmu_frame frame_at_step_start;
     unsigned *checked_vr;    /* checked_count: the Real variables but the parameters (non_finite_variable) */
+    size_t *checked_offset;  /* checked_count: where each of them lives in data */
     size_t checked_count;
+    /* variable_count each: 1 + the position of a value reference's entry in the model's
+     * input_derivatives / output_derivatives (its first, as a search would find), 0 for none */
+    unsigned *input_derivative_at, *output_derivative_at;
     unsigned char *data;     /* data_size: the model's struct */
     /* The model's table (fmu_model.table_file), constant after fmi2Instantiate: table_rows rows of
      * table_columns values, time first, then the Real outputs in value-reference order. */
@@ -444,9 +448,8 @@ static const fmu_variable *non_finite_variable(const fmu_instance *fi)
 {
     size_t i;
     for (i = 0; i < fi->checked_count; ++i) {
-        const fmu_variable *v = &fi->model->variables[fi->checked_vr[i]];
-        if (!isfinite(*real_in(fi->data, v))) {
-            return v;
+        if (!isfinite(*(const double *)(const void *)(fi->data + fi->checked_offset[i]))) {
+            return &fi->model->variables[fi->checked_vr[i]];
         }
     }
     return NULL;
@@ -588,7 +591,7 @@ static void reset_to_start(fmu_instance *fi)
 static void release(fmu_instance *fi)
 {
     fmi2CallbackFreeMemory free_memory = fi->callbacks.freeMemory;
-    void *parts[14];
+    void *parts[17];
     size_t i;
     parts[0] = fi->name;
     parts[1] = fi->state_vr;
@@ -604,6 +607,9 @@ static void release(fmu_instance *fi)
     parts[11] = fi->column_at;
     parts[12] = fi->step_start;
     parts[13] = fi->checked_vr;
+    parts[14] = fi->checked_offset;
+    parts[15] = fi->input_derivative_at;
+    parts[16] = fi->output_derivative_at;
     for (i = 0; i < sizeof parts / sizeof parts[0]; ++i) {
         if (parts[i] != NULL) {
             free_memory(parts[i]);
@@ -943,6 +949,17 @@ static size_t count_states(const fmu_model *m)
     return n;
 }
 
+static void index_derivatives(const fmu_time_derivative *table, size_t count, size_t variable_count, unsigned *at)
+{
+    size_t i;
+    memset(at, 0, (variable_count + 1) * sizeof *at);
+    for (i = count; i-- > 0;) { /* backwards: the first entry of a value reference wins */
+        if (table[i].value_reference < variable_count) {
+            at[table[i].value_reference] = (unsigned)i + 1;
+        }
+    }
+}
+
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                               fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                               fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -995,8 +1012,12 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     fi->derivative_vr = (unsigned *)functions->allocateMemory(states + 1, sizeof(unsigned));
     fi->states_before = (double *)functions->allocateMemory(states + 1, sizeof(double));
     fi->checked_vr = (unsigned *)functions->allocateMemory(m->variable_count + 1, sizeof(unsigned));
+    fi->checked_offset = (size_t *)functions->allocateMemory(m->variable_count + 1, sizeof(size_t));
+    fi->input_derivative_at = (unsigned *)functions->allocateMemory(m->variable_count + 1, sizeof(unsigned));
+    fi->output_derivative_at = (unsigned *)functions->allocateMemory(m->variable_count + 1, sizeof(unsigned));
     if (fi->name == NULL || fi->data == NULL || fi->trial == NULL || fi->step_start == NULL || fi->state_vr == NULL ||
-        fi->derivative_vr == NULL || fi->states_before == NULL || fi->checked_vr == NULL) {
+        fi->derivative_vr == NULL || fi->states_before == NULL || fi->checked_vr == NULL ||
+        fi->checked_offset == NULL || fi->input_derivative_at == NULL || fi->output_derivative_at == NULL) {
         log_text(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         release(fi);
         return NULL;
@@ -1004,6 +1025,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     strcpy(fi->name, instanceName);
     for (i = 0; i < m->variable_count; ++i) {
         if (is_checked(&m->variables[i])) {
+            fi->checked_offset[fi->checked_count] = m->variables[i].offset;
             fi->checked_vr[fi->checked_count++] = (unsigned)i;
         }
         if (m->variables[i].derivative_of != NULL) {
@@ -1012,6 +1034,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
             ++n;
         }
     }
+    index_derivatives(m->input_derivatives, m->input_derivative_count, m->variable_count, fi->input_derivative_at);
+    index_derivatives(m->output_derivatives, m->output_derivative_count, m->variable_count, fi->output_derivative_at);
     if (m->partials != NULL && allocate_jacobian(fi) != 0) {
         log_text(functions, name, fmi2Error, "logStatusError", "fmi2Instantiate: out of memory");
         release(fi);
@@ -1645,17 +1669,21 @@ static fmi2Status update_discrete(fmu_instance *fi, const char *function)
 static void ramp_inputs(fmu_instance *fi, double dt);
 
 /* Integrate the continuous states up to t (no time event inside); on failure restore them. The
- * ramped inputs move on with the states. */
-static fmi2Status advance_to(fmu_instance *fi, double t)
+ * ramped inputs move on with the states. at_step_start: data is still the copy in step_start (no
+ * event taken yet in this step), which then restores it instead of a second copy. */
+static fmi2Status advance_to(fmu_instance *fi, double t, int at_step_start)
 {
     char why[MESSAGE_SIZE];
     if (!(t > fi->frame.time)) {
         return fmi2OK;
     }
     if (fi->state_count > 0) {
-        memcpy(fi->trial, fi->data, fi->model->data_size);
+        const unsigned char *before = at_step_start ? fi->step_start : fi->trial;
+        if (!at_step_start) {
+            memcpy(fi->trial, fi->data, fi->model->data_size);
+        }
         if (fi->model->advance(fi->data, fi->frame.time, t, fi->frame.tolerance, why, sizeof why) != 0) {
-            memcpy(fi->data, fi->trial, fi->model->data_size);
+            memcpy(fi->data, before, fi->model->data_size);
             fi->frame.phase = PHASE_STEP_FAILED;
             say(fi, fmi2Discard, "fmi2DoStep: step from %.17g s to %.17g s discarded: %s", fi->frame.time, t, why);
             return fmi2Discard;
@@ -1694,6 +1722,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     const fmu_variable *invalid;
     double end;
     long events = 0;
+    int at_step_start = 1; /* data as copied into step_start: nothing taken or advanced yet */
     fmi2Status status;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (fi == NULL) {
@@ -1729,7 +1758,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                                             "steps",
                                 MAX_TIME_EVENTS_PER_STEP, event);
         }
-        status = advance_to(fi, event);
+        status = advance_to(fi, event, at_step_start);
         if (status != fmi2OK) {
             return status;
         }
@@ -1737,8 +1766,9 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         if (update_discrete(fi, "fmi2DoStep") != fmi2OK) {
             return fmi2Error;
         }
+        at_step_start = 0;
     }
-    status = advance_to(fi, end);
+    status = advance_to(fi, end, at_step_start);
     if (status != fmi2OK) {
         return status;
     }
@@ -1769,17 +1799,12 @@ fmi2Status fmi2CancelStep(fmi2Component c)
  * a derivative means and how long an input's holds.
  */
 
-/* The model's entry for vr in a derivative table, or NULL. */
-static const fmu_time_derivative *time_derivative(const fmu_time_derivative *table, size_t count,
+/* The model's entry for vr in a derivative table (at: the instance's index of it), or NULL; vr is a
+ * variable's value reference. */
+static const fmu_time_derivative *time_derivative(const fmu_time_derivative *table, const unsigned *at,
                                                   fmi2ValueReference vr)
 {
-    size_t i;
-    for (i = 0; i < count; ++i) {
-        if (table[i].value_reference == vr) {
-            return &table[i];
-        }
-    }
-    return NULL;
+    return at[vr] > 0 ? &table[at[vr] - 1] : NULL;
 }
 
 static double *derivative_in(unsigned char *data, const fmu_time_derivative *d)
@@ -1793,7 +1818,7 @@ static void hold_set_inputs(fmu_instance *fi, const fmi2ValueReference vr[], siz
     const fmu_model *m = fi->model;
     size_t i;
     for (i = 0; i < nvr && m->input_derivative_count > 0; ++i) {
-        const fmu_time_derivative *d = time_derivative(m->input_derivatives, m->input_derivative_count, vr[i]);
+        const fmu_time_derivative *d = time_derivative(m->input_derivatives, fi->input_derivative_at, vr[i]);
         if (d != NULL) {
             *derivative_in(fi->data, d) = 0.0;
         }
@@ -1813,8 +1838,8 @@ static void ramp_inputs(fmu_instance *fi, double dt)
 
 /* 0 if every (vr, order) names a declared derivative of order 1, else fmi2Error (logged). */
 static fmi2Status check_derivatives(fmu_instance *fi, const char *function, const fmu_time_derivative *table,
-                                    size_t count, const char *what, const fmi2ValueReference vr[], size_t nvr,
-                                    const fmi2Integer order[], const void *values)
+                                    size_t count, const unsigned *at, const char *what, const fmi2ValueReference vr[],
+                                    size_t nvr, const fmi2Integer order[], const void *values)
 {
     size_t i;
     if (count == 0) {
@@ -1830,7 +1855,7 @@ static fmi2Status check_derivatives(fmu_instance *fi, const char *function, cons
         if (v == NULL) {
             return fail(fi, "%s: value reference %u is no variable of %s", function, vr[i], fi->model->identifier);
         }
-        if (time_derivative(table, count, vr[i]) == NULL) {
+        if (time_derivative(table, at, vr[i]) == NULL) {
             return fail(fi, "%s: %s has no time derivative %s (not declared by %s)", function, v->name, what,
                         fi->model->identifier);
         }
@@ -1854,7 +1879,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
     }
     m = fi->model;
     if (check_derivatives(fi, "fmi2SetRealInputDerivatives", m->input_derivatives, m->input_derivative_count,
-                          "to interpolate with", vr, nvr, order, value) != fmi2OK) {
+                          fi->input_derivative_at, "to interpolate with", vr, nvr, order, value) != fmi2OK) {
         return fmi2Error;
     }
     for (i = 0; i < nvr; ++i) {
@@ -1864,7 +1889,7 @@ fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference
         }
     }
     for (i = 0; i < nvr; ++i) {
-        *derivative_in(fi->data, time_derivative(m->input_derivatives, m->input_derivative_count, vr[i])) = value[i];
+        *derivative_in(fi->data, time_derivative(m->input_derivatives, fi->input_derivative_at, vr[i])) = value[i];
     }
     fi->frame.values_stale = 1;
     return fmi2OK;
@@ -1883,14 +1908,14 @@ fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReferenc
     }
     m = fi->model;
     if (check_derivatives(fi, "fmi2GetRealOutputDerivatives", m->output_derivatives, m->output_derivative_count,
-                          "to give", vr, nvr, order, value) != fmi2OK) {
+                          fi->output_derivative_at, "to give", vr, nvr, order, value) != fmi2OK) {
         return fmi2Error;
     }
     if (nvr > 0 && update_calculated(fi, "fmi2GetRealOutputDerivatives") != fmi2OK) {
         return fmi2Error;
     }
     for (i = 0; i < nvr; ++i) {
-        value[i] = *derivative_in(fi->data, time_derivative(m->output_derivatives, m->output_derivative_count, vr[i]));
+        value[i] = *derivative_in(fi->data, time_derivative(m->output_derivatives, fi->output_derivative_at, vr[i]));
     }
     for (i = 0; i < nvr; ++i) {
         if (!isfinite(value[i])) {

@@ -6,9 +6,10 @@
  * with an analytic Jacobian. Its Newton matrix I - d h J is block triangular: the spools are
  * linear and independent of the pressures (a 2x2 block per section, solved in closed form), the
  * energies are quadratures (identity), and the 12 stiff states (port pressures, pump pressure and
- * flow) form one dense block, factored by LU with partial pivoting. The coupling of the pressures
- * to the spools is left out of the Newton matrix (simplified Newton: it only costs an iteration,
- * never accuracy). */
+ * flow) form one block, factored by LU with partial pivoting that skips the block's zeros. The
+ * coupling of the pressures to the spools is left out of the Newton matrix (simplified Newton: it
+ * only costs an iteration, never accuracy), and one factorisation serves up to MAX_MATRIX_AGE
+ * steps, across macro steps (kept in the model struct). */
 #include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -45,7 +46,8 @@
  * (35 s, 1 ms macro steps) a Newton matrix up to 10 steps old takes as few Newton iterations as a
  * fresh one, and the error against a tight run stays that of a fresh matrix every step at rtol
  * 1e-3, 1e-4 and 1e-5 (4.1e-4, 4.0e-4, 3.0e-4); 20 steps let it grow to 1.1e-3 at rtol 1e-3.
- * Numbers in README.md, "Integrator". */
+ * Numbers in README.md, "Integrator"; to measure another age, build the C host step_bench.c with
+ * -DMAX_MATRIX_AGE=N. */
 #ifndef MAX_MATRIX_AGE
 #define MAX_MATRIX_AGE 10
 #endif
