@@ -162,9 +162,15 @@ double frame_displacement(const hydraulic_parameters *p)
 
 /* The rates, and the partials the integrator (jacobian: the stiff block) or an importer (partials:
  * all of them) asks for; both NULL: the rates alone. */
-static void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
-                    const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
-                    stiff_jacobian *jacobian, hydraulic_partials *partials)
+#if defined(__GNUC__)
+#define INLINED __attribute__((always_inline)) inline
+#else
+#define INLINED inline
+#endif
+
+static INLINED void circuit(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
+                           const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
+                           stiff_jacobian *jacobian, hydraulic_partials *partials)
 {
     /* Net flow into each volume (the chambers and the pump line, indexed by their pressure state)
      * and, for the Jacobian, its slope with respect to every known (hydraulics.h, K_*); the rows
@@ -525,7 +531,13 @@ void hydraulic_rates(const hydraulic_parameters *p, const hydraulic_inputs *u, d
                      const double x[STATE_COUNT], double dxdt[STATE_COUNT], hydraulic_outputs *out,
                      stiff_jacobian *jacobian)
 {
-    circuit(p, u, elapsed, x, dxdt, out, jacobian, NULL);
+    /* the rates alone (the integrator's Newton iterations) in a call of their own, so that the
+     * compiler can drop every slope from it */
+    if (jacobian == NULL) {
+        circuit(p, u, elapsed, x, dxdt, out, NULL, NULL);
+    } else {
+        circuit(p, u, elapsed, x, dxdt, out, jacobian, NULL);
+    }
 }
 
 void hydraulic_rates_and_partials(const hydraulic_parameters *p, const hydraulic_inputs *u, double elapsed,
