@@ -151,6 +151,7 @@ def main() -> None:
                     if call == rows[-1]:
                         ns = float("nan")
                         n = (count["fmi2DoStep"] - sum(count.get(p, 0.0) for p in MODEL_PARTS)) if count else None
+                        n = n if n is None or n >= 0 else None  # the model's own functions of those names nest
                     else:
                         ns = best[label].get(call, float("nan"))
                         n = count.get(call) if count else None

@@ -143,8 +143,9 @@ def compare_baseline(baseline: Path, inputs: Path, steps: int, repeats: int, ref
     print("\ninstructions per macro step (callgrind, first 10 s, TR-BDF2 1e-4; inclusive)")
     print(f"{'part':<18} {'now':>8} {'baseline':>9} {'ratio':>6}")
     for part in PARTS:
-        a, b = counts["now"].get(part, 0.0), counts["baseline"].get(part, 0.0)
-        print(f"{part:<18} {a:8.0f} {b:9.0f} {a / b if b else float('nan'):6.2f}")
+        a, b = counts["now"].get(part), counts["baseline"].get(part)
+        cells = [f"{v:.0f}" if v else "inlined" for v in (a, b)]
+        print(f"{part:<18} {cells[0]:>8} {cells[1]:>9} {a / b if a and b else float('nan'):6.2f}")
 
 
 def row(label: str, seconds: np.ndarray, errors: dict[str, float], counters: str = "") -> str:
