@@ -6,9 +6,10 @@
  * with an analytic Jacobian. Its Newton matrix I - d h J is block triangular: the spools are
  * linear and independent of the pressures (a 2x2 block per section, solved in closed form), the
  * energies are quadratures (identity), and the 12 stiff states (port pressures, pump pressure and
- * flow) form one dense block, factored by LU with partial pivoting. The coupling of the pressures
- * to the spools is left out of the Newton matrix (simplified Newton: it only costs an iteration,
- * never accuracy). */
+ * flow) form one block, factored by LU with partial pivoting that skips the block's zeros. The
+ * coupling of the pressures to the spools is left out of the Newton matrix (simplified Newton: it
+ * only costs an iteration, never accuracy), and one factorisation serves up to MAX_MATRIX_AGE
+ * steps, across macro steps (kept in the model struct). */
 #include <math.h>
 #include <stdarg.h>
 #include <stddef.h>
@@ -41,6 +42,28 @@
 #define NOMINAL_SPOOL_RATE 10.0
 #define NOMINAL_ENERGY 1e5
 
+/* Steps one Newton matrix may serve (trbdf2.h). On the dig-cycle replay of bench/hydraulics.py
+ * (35 s, 1 ms macro steps) a Newton matrix up to 10 steps old takes as few Newton iterations as a
+ * fresh one, and the error against a tight run stays that of a fresh matrix every step at rtol
+ * 1e-3, 1e-4 and 1e-5 (4.1e-4, 4.0e-4, 3.0e-4); 20 steps let it grow to 1.1e-3 at rtol 1e-3.
+ * Numbers in README.md, "Integrator"; to measure another age, build the C host step_bench.c with
+ * -DMAX_MATRIX_AGE=N. */
+#ifndef MAX_MATRIX_AGE
+#define MAX_MATRIX_AGE 10
+#endif
+
+/* The Newton matrix I - gamma_h J of the stiff block, LU-factored, kept with the model so that it
+ * can serve several steps (trbdf2.h, max_matrix_age). */
+typedef struct {
+    double gamma_h;
+    double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
+    int pivot[STIFF_STATE_COUNT];
+    /* Where the factors are not zero: row i of L at columns lower[i][0..lower_count[i]), of U
+     * right of the diagonal at upper[i][0..upper_count[i]). */
+    unsigned char lower[STIFF_STATE_COUNT][STIFF_STATE_COUNT], upper[STIFF_STATE_COUNT][STIFF_STATE_COUNT];
+    int lower_count[STIFF_STATE_COUNT], upper_count[STIFF_STATE_COUNT];
+} newton_matrix;
+
 typedef struct {
     hydraulic_parameters parameters;
     /* the load the chamber pressures carry at the start, + pushes out / turns positive (N, N m) */
@@ -57,6 +80,7 @@ typedef struct {
      * velocity input (the length's rate) moves, and the circuit does not depend on the angle. */
     double length_rate[CYLINDER_COUNT], swing_angle_rate;
     trbdf2_work work;
+    newton_matrix matrix; /* valid where work.matrix_gamma_h says so */
 } hydraulics;
 
 /* ------------------------------------------------------------------------------------------------
@@ -65,10 +89,8 @@ typedef struct {
 
 typedef struct {
     const hydraulics *model;
-    double t_from; /* inputs held since */
-    double gamma_h;
-    double lu[STIFF_STATE_COUNT][STIFF_STATE_COUNT]; /* I - gamma_h J of the stiff block, LU */
-    int pivot[STIFF_STATE_COUNT];
+    newton_matrix *matrix; /* the model's */
+    double t_from;         /* inputs held since */
 } integration;
 
 static void rates(void *context, double t, const double *x, double *dxdt)
@@ -77,44 +99,81 @@ static void rates(void *context, double t, const double *x, double *dxdt)
     hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, NULL);
 }
 
-static int factor(void *context, double t, const double *x, double gamma_h)
+/* The stiff block is sparse: a chamber's row holds its own pressure, its section's other port
+ * (leakage, cross-port relief), the pump pressure and the LS signal's lead chamber (meter-in of the
+ * fed port), the pump's rows the pump pressure, flow and the lead. Of the 144 entries of the LU
+ * factors 29 are not zero on the dig cycle (bench/hydraulics.py prints the mean), so the elimination
+ * and the substitutions skip the zeros: the same operations on the same numbers as a dense LU with
+ * partial pivoting (the results agree bit for bit), a fifth of the multiplications and divisions. */
+static int factor(void *context, double t, const double *x, double gamma_h, double *dxdt)
 {
     integration *in = context;
-    double dxdt[STATE_COUNT];
+    newton_matrix *matrix = in->matrix;
+    double rates_at_x[STATE_COUNT];
     stiff_jacobian jacobian;
-    int i, j, k;
-    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x, dxdt, NULL, &jacobian);
-    in->gamma_h = gamma_h;
-    for (i = 0; i < STIFF_STATE_COUNT; i++) {
-        for (j = 0; j < STIFF_STATE_COUNT; j++) {
-            in->lu[i][j] = (i == j ? 1.0 : 0.0) - gamma_h * jacobian[i][j];
+    int i, j, k, n;
+    hydraulic_rates(&in->model->parameters, &in->model->inputs, t - in->t_from, x,
+                    dxdt != NULL ? dxdt : rates_at_x, NULL, &jacobian);
+    matrix->gamma_h = gamma_h;
+    {
+        int finite = 1;
+        for (i = 0; i < STIFF_STATE_COUNT; i++) {
+            for (j = 0; j < STIFF_STATE_COUNT; j++) {
+                matrix->lu[i][j] = -gamma_h * jacobian[i][j];
+                finite &= isfinite(matrix->lu[i][j]) != 0;
+            }
+            matrix->lu[i][i] += 1.0; /* the same rounding as 1 - gamma_h J_ii */
+        }
+        if (!finite) {
+            return 1; /* a dense LU would spread it as NaN: singular all the same */
         }
     }
-    /* Doolittle LU with partial pivoting, in place. */
+    /* Doolittle LU with partial pivoting, in place; a row whose entry in the pivot column is zero
+     * is left as it is, and a pivot row updates the others only where it is not zero. */
     for (k = 0; k < STIFF_STATE_COUNT; k++) {
         int best = k;
+        double largest = fabs(matrix->lu[k][k]);
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            if (fabs(in->lu[i][k]) > fabs(in->lu[best][k])) {
+            if (fabs(matrix->lu[i][k]) > largest) {
                 best = i;
+                largest = fabs(matrix->lu[i][k]);
             }
         }
-        in->pivot[k] = best;
-        if (!(fabs(in->lu[best][k]) > 0.0) || !isfinite(in->lu[best][k])) {
+        matrix->pivot[k] = best;
+        if (!(largest > 0.0)) {
             return 1;
         }
         if (best != k) {
             for (j = 0; j < STIFF_STATE_COUNT; j++) {
-                const double swap = in->lu[k][j];
-                in->lu[k][j] = in->lu[best][j];
-                in->lu[best][j] = swap;
+                const double swap = matrix->lu[k][j];
+                matrix->lu[k][j] = matrix->lu[best][j];
+                matrix->lu[best][j] = swap;
             }
         }
+        n = 0;
+        for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
+            if (matrix->lu[k][j] != 0.0) {
+                matrix->upper[k][n++] = (unsigned char)j;
+            }
+        }
+        matrix->upper_count[k] = n;
         for (i = k + 1; i < STIFF_STATE_COUNT; i++) {
-            const double multiplier = in->lu[i][k] /= in->lu[k][k];
-            for (j = k + 1; j < STIFF_STATE_COUNT; j++) {
-                in->lu[i][j] -= multiplier * in->lu[k][j];
+            if (matrix->lu[i][k] != 0.0) {
+                const double multiplier = matrix->lu[i][k] /= matrix->lu[k][k];
+                for (j = 0; j < n; j++) {
+                    matrix->lu[i][matrix->upper[k][j]] -= multiplier * matrix->lu[k][matrix->upper[k][j]];
+                }
             }
         }
+    }
+    for (i = 0; i < STIFF_STATE_COUNT; i++) {
+        n = 0;
+        for (j = 0; j < i; j++) {
+            if (matrix->lu[i][j] != 0.0) {
+                matrix->lower[i][n++] = (unsigned char)j;
+            }
+        }
+        matrix->lower_count[i] = n;
     }
     return 0;
 }
@@ -122,12 +181,13 @@ static int factor(void *context, double t, const double *x, double gamma_h)
 static void solve(void *context, double *x)
 {
     const integration *in = context;
+    const newton_matrix *matrix = in->matrix;
     const hydraulic_parameters *p = &in->model->parameters;
-    const double omega = p->spool_frequency, gh = in->gamma_h;
+    const double omega = p->spool_frequency, gh = matrix->gamma_h;
     int i, j, s;
-    /* Stiff block: forward and back substitution. */
+    /* Stiff block: forward and back substitution over the factors' nonzeros. */
     for (i = 0; i < STIFF_STATE_COUNT; i++) {
-        const int row = in->pivot[i];
+        const int row = matrix->pivot[i];
         if (row != i) {
             const double swap = x[i];
             x[i] = x[row];
@@ -135,15 +195,15 @@ static void solve(void *context, double *x)
         }
     }
     for (i = 1; i < STIFF_STATE_COUNT; i++) {
-        for (j = 0; j < i; j++) {
-            x[i] -= in->lu[i][j] * x[j];
+        for (j = 0; j < matrix->lower_count[i]; j++) {
+            x[i] -= matrix->lu[i][matrix->lower[i][j]] * x[matrix->lower[i][j]];
         }
     }
     for (i = STIFF_STATE_COUNT - 1; i >= 0; i--) {
-        for (j = i + 1; j < STIFF_STATE_COUNT; j++) {
-            x[i] -= in->lu[i][j] * x[j];
+        for (j = 0; j < matrix->upper_count[i]; j++) {
+            x[i] -= matrix->lu[i][matrix->upper[i][j]] * x[matrix->upper[i][j]];
         }
-        x[i] /= in->lu[i][i];
+        x[i] /= matrix->lu[i][i];
     }
     /* Spools: [1, -gh; gh w^2, 1 + 2 zeta w gh] per section, by Cramer's rule. */
     for (s = 0; s < SECTION_COUNT; s++) {
@@ -287,6 +347,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
                                                           : 0.0); /* energies: quadratures */
     }
     in.model = m;
+    in.matrix = &m->matrix;
     in.t_from = t_from;
     settings.relative_tolerance = tolerance;
     settings.absolute_tolerance = absolute;
@@ -297,6 +358,7 @@ static int advance(void *data, double t_from, double t_to, double tolerance, cha
      * the dig cycle takes 1.01 steps per 1 ms macro step (README), and at rest the steps grow
      * without bound (max_step is infinite): a 1e6 s step with the valves open takes 14 ms. */
     settings.max_steps = 5000;
+    settings.max_matrix_age = MAX_MATRIX_AGE;
     return trbdf2_integrate(&hydraulic_system, &in, STATE_COUNT, m->x, t_from, t_to, &settings, &m->work, why,
                             why_size);
 }
@@ -732,7 +794,7 @@ const fmu_model fmu_model_definition = {
     .variables = variables,
     .variable_count = VARIABLE_COUNT,
     .data_size = sizeof(hydraulics),
-    .data_version = 3,
+    .data_version = 4,
     .default_experiment = {.start_time = 0.0, .stop_time = 35.0, .tolerance = 1e-4,
                            .step_size = EXC_MACHINE_COSIM_MACRO_STEP},
     .validate = validate,
