@@ -2,14 +2,18 @@
 largest tip distance from the plan (tracked phases, outside soil contact), plus 10 mm per bar by
 which any relief comes closer than --relief-margin to its setting, the worst over the scenario as
 written, each --variant and each --gain-factors scaling of the varied gains (ap, ai, ad, kff, kpl:
-a set that only works at one point is not wanted). Prints each improvement and, at the end, the
-best set as TOML lines for the scenario's [parameters].
+a set that only works at one point is not wanted). With --well-posed R each of those runs is paired
+with one whose oil bulk modulus is R (relative) larger, and 100 mm per mm by which any tip error
+KPI (overall or per phase) of a pair differs is added: a contractive closed loop moves them by
+~1e-4 mm at R = 1e-6, a chaotic one by millimetres, and an optimum on the edge of chaos measures
+round-off, not settings. Prints each improvement and, at the end, the best set as TOML lines for
+the scenario's [parameters].
 
     .venv/bin/python studies/tune_controller.py studies/scenarios/swing_loaded.toml \\
         --parameters-from scenarios/dig_cycle.toml \\
         --vary controller.swing.ap,controller.swing.ai,controller.swing.kpl \\
         --variant mechanics.initial.payload=0 [--gain-factors 0.85,1.15] [--evaluations 400] \\
-        [--set name=value ...] [--workers 2]
+        [--well-posed 1e-6] [--set name=value ...] [--workers 2]
 
 The runs take the [parameters] of --parameters-from (the scenario being tuned, when the one run is
 an isolated part of it), then the scenario's own, then --set. Start values are those, else the
@@ -32,8 +36,11 @@ from cosim.scenario import load_scenario
 from cosim.system import System, load_system
 from cosim.sweep import engine_runs
 from gain_robustness import GAINS, RunFailed, measure
+from sensitivity import nominal
 
 PENALTY_MM_PER_BAR = 10.0
+PENALTY_MM_PER_MM_APART = 100.0  # --well-posed: per mm between a pair's tip error KPIs
+PERTURBED = "hydraulics.oil.bulk_modulus"
 SIMPLEX_STEP = 0.35  # initial simplex: each parameter x exp(0.35) = x1.42
 
 
@@ -61,13 +68,19 @@ def measure_run(record: RunRecord) -> tuple[float, float] | None:
     return distance, margin
 
 
+def tip_kpis_apart(first: RunRecord, second: RunRecord) -> float:
+    """The largest difference, mm, between two runs' tip error KPIs (overall and per phase)."""
+    names = [n for n in first.kpis if n.startswith(("tip_error_mm.", "phase_tip_error_mm."))]
+    return max(abs(first.kpis[n] - second.kpis[n]) for n in names)
+
+
 class Objective:
     def __init__(self, run_all: Callable[[list[dict[str, float]]], list[RunRecord]], parameters: dict[str, float],
                  variants: list[dict[str, float]], factors: list[float], names: list[str],
-                 relief_margin: float) -> None:
+                 relief_margin: float, perturbation: dict[str, float] | None = None) -> None:
         self.run_all = run_all
         self.parameters, self.variants, self.factors, self.names = parameters, variants, factors, names
-        self.relief_margin = relief_margin
+        self.relief_margin, self.perturbation = relief_margin, perturbation
         self.evaluations, self.best = 0, np.inf
 
     def score(self, trial: dict[str, float]) -> tuple[float, float, float]:
@@ -75,16 +88,23 @@ class Objective:
         over the gain factors and variants; infinite if an FMU failed in any."""
         runs = [{**self.parameters, **scaled(trial, factor), **variant}
                 for factor in self.factors for variant in self.variants]
+        pairs = [{**run, **self.perturbation} for run in runs] if self.perturbation else []
+        records = self.run_all(runs + pairs)
         worst = (0.0, 0.0, np.inf)
-        for result in map(measure_run, self.run_all(runs)):
-            if result is None:  # this set is unusable
+        for i, result in enumerate(map(measure_run, records[:len(runs)])):
+            if result is None or (pairs and records[len(runs) + i].status != "ok"):  # this set is unusable
                 return np.inf, np.inf, -np.inf
             distance, margin = result
-            worst = max(worst, (distance + PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin), distance, margin))
+            penalty = PENALTY_MM_PER_BAR * max(0.0, self.relief_margin - margin)
+            if pairs:
+                penalty += PENALTY_MM_PER_MM_APART * tip_kpis_apart(records[i], records[len(runs) + i])
+            worst = max(worst, (distance + penalty, distance, margin))
         return worst
 
     def __call__(self, logs: np.ndarray) -> float:
-        trial = dict(zip(self.names, np.exp(logs)))
+        # Scored as the scenario file will hold them (four significant digits): an optimum that
+        # rounding to the printed digits loses is not one.
+        trial = {name: float(f"{value:.4g}") for name, value in zip(self.names, np.exp(logs))}
         value, distance, margin = self.score(trial)
         self.evaluations += 1
         if value < self.best:
@@ -107,6 +127,8 @@ def main() -> None:
     parser.add_argument("--evaluations", type=int, default=400)
     parser.add_argument("--relief-margin", type=float, default=10.0, help="bar kept below every relief")
     parser.add_argument("--workers", type=int, default=2, help="processes for the runs of one evaluation")
+    parser.add_argument("--well-posed", type=float, default=0.0, metavar="R",
+                        help=f"pair every run with one whose {PERTURBED} is R (relative) larger; 0: off")
     args = parser.parse_args()
 
     names = [n.strip() for n in args.vary.split(",") if n.strip()]
@@ -128,16 +150,21 @@ def main() -> None:
     if any(value <= 0.0 for value in start.values()):
         raise SystemExit("--vary: start values must be positive (log-space search): "
                          + ", ".join(f"{n}={v:g}" for n, v in start.items() if v <= 0.0))
+    if not 0.0 <= args.well_posed < 1e-2:
+        raise SystemExit(f"--well-posed {args.well_posed:g}: a relative change in [0, 0.01), e.g. 1e-6")
+    perturbation = ({PERTURBED: nominal(system, parameters, PERTURBED) * (1.0 + args.well_posed)}
+                    if args.well_posed > 0.0 else None)
     if args.workers < 1:
         raise SystemExit(f"--workers {args.workers}: must be at least 1")
 
-    print(f"{args.scenario}: {len(names)} parameters, {len(variants) * len(factors)} run(s) per evaluation")
+    runs = len(variants) * len(factors) * (2 if perturbation else 1)
+    print(f"{args.scenario}: {len(names)} parameters, {runs} run(s) per evaluation")
     print(f"{'eval':>5}  {'objective':>8}")
     x0 = np.log([start[n] for n in names])
     simplex = np.vstack([x0, x0 + SIMPLEX_STEP * np.eye(len(names))])
     bundle = make_bundle(args.scenario)
     with engine_runs(bundle, args.workers) as run_all:
-        objective = Objective(run_all, parameters, variants, factors, names, args.relief_margin)
+        objective = Objective(run_all, parameters, variants, factors, names, args.relief_margin, perturbation)
         result = minimize(objective, x0, method="Nelder-Mead",
                           options={"initial_simplex": simplex, "maxfev": args.evaluations, "xatol": 0.01,
                                    "fatol": 0.2})
