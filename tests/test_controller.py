@@ -64,8 +64,8 @@ def sech(x: float) -> float:
 
 def compensated(v: float, overlap: float, ramp: float) -> float:
     if abs(v) < ramp:
-        return v * (overlap + (1.0 - overlap) * ramp) / ramp
-    return 0.0 if v == 0.0 else math.copysign(overlap + (1.0 - overlap) * abs(v), v)
+        return v * overlap / ramp
+    return 0.0 if v == 0.0 else math.copysign(overlap + (1.0 - overlap) * (abs(v) - ramp), v)
 
 
 class Law:
@@ -310,11 +310,35 @@ def test_dead_band_compensation_and_clamp(overlap, ramp, error):
     u = one_sample(inst, "swing", reference=base + error, angle=base)
     e = (base + error) - base  # the error in floating point, as the FMU sees it; v = ap*e = e
     if abs(e) >= ramp:
-        expected = 0.0 if e == 0.0 else math.copysign(min(1.0, overlap + (1.0 - overlap) * abs(e)), e)
-    else:  # linear through zero, continuous at |v| = ramp
-        expected = e / ramp * (overlap + (1.0 - overlap) * ramp)
+        expected = 0.0 if e == 0.0 else math.copysign(min(1.0, overlap + (1.0 - overlap) * (abs(e) - ramp)), e)
+    else:  # linear through zero across the overlap, continuous at |v| = ramp
+        expected = e / ramp * overlap
     assert u == pytest.approx(expected, rel=1e-12, abs=1e-300)
     assert -1.0 <= u <= 1.0
+    inst.free()
+
+
+def test_the_opening_is_continuous_with_a_slope_of_at_most_one():
+    """(4): the spool's opening beyond its overlap, (|u| - s)/(1 - s), is max(0, |v| - b): no step
+    at the ramp's end (an opening of |v| there made a held actuator's flow jump from 0 to b within
+    1 % of b, a gain of about 100 that made the dig cycle chaotic)."""
+    inst = Instance()
+    proportional_only(inst, "swing")
+    inst.set(spool_overlap=OVERLAP, spool_overlap_ramp=RAMP)
+    base = 10.0
+    errors = np.linspace(0.0, 3.0 * RAMP, 61)
+    inst.start(**{"swing.reference": base, "swing.angle": base})
+    vr = inst.vr("swing.reference", "swing.command")
+    openings = []
+    for k, error in enumerate(errors):  # one sample per step: proportional only, so u = w(e)
+        inst.fmu.setReal(vr[:1], [base + error])
+        inst.fmu.doStep(k * SAMPLE_TIME, SAMPLE_TIME)
+        u = inst.fmu.getReal(vr[1:])[0]
+        openings.append(max(0.0, (abs(u) - OVERLAP) / (1.0 - OVERLAP)))
+    slopes = np.diff(openings) / np.diff(errors)
+    assert slopes.max() <= 1.0 + 1e-6
+    assert openings[-1] == pytest.approx(2.0 * RAMP, rel=1e-6)  # |v| - b at |v| = 3b
+    assert max(o for o, e in zip(openings, errors) if e <= RAMP) < 1e-12  # closed up to the ramp's end
     inst.free()
 
 
@@ -338,7 +362,7 @@ def test_velocity_feedforward_per_unit_rate():
     proportional_only(inst, "swing", ap=0.0)
     inst.set(swing_kff=2.0)
     u = one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=0.1)
-    assert u == pytest.approx(OVERLAP + (1.0 - OVERLAP) * 0.2, abs=TOL)
+    assert u == pytest.approx(compensated(0.2, OVERLAP, RAMP), abs=TOL)
     inst.free()
     inst = Instance()
     proportional_only(inst, "swing", ap=0.0)
@@ -354,7 +378,7 @@ def test_feedforward_for_negative_rates_takes_its_ratio():
         proportional_only(inst, "swing", ap=0.0)
         inst.set_named({"swing.kff": 2.0, "swing.kff_negative_ratio": 0.3})
         u = one_sample(inst, "swing", reference=0.3, angle=0.3, reference_rate=rate)
-        assert u == pytest.approx(np.sign(expected) * (OVERLAP + (1.0 - OVERLAP) * abs(expected)), abs=TOL)
+        assert u == pytest.approx(compensated(expected, OVERLAP, RAMP), abs=TOL)
         inst.free()
 
 
@@ -370,7 +394,7 @@ def test_acceleration_and_jerk_feedforward_scale_with_kff():
         u = one_sample(inst, "arm", reference=base, length=base, reference_rate=rate,
                        reference_acceleration=acceleration, reference_jerk=jerk)
         v = 2.0 * (0.4 if planned < 0.0 else 1.0) * planned
-        assert u == pytest.approx(math.copysign(OVERLAP + (1.0 - OVERLAP) * abs(v), v), abs=TOL)
+        assert u == pytest.approx(compensated(v, OVERLAP, RAMP), abs=TOL)
         inst.free()
 
 
@@ -461,7 +485,7 @@ def test_derivative_acts_on_the_filtered_measurement_only(tf):
     assert np.all(out[times < ramp_start + SAMPLE_TIME - 1e-9] == 0.0), "no derivative kick"
     assert out[int(round((ramp_start + SAMPLE_TIME) / MACRO_STEP))] != 0.0
     # On the ramp d_k -> slope (filtered with a = tf/(tf + Ts)): u -> -(s + (1 - s) * slope).
-    assert out[-1] == pytest.approx(-(OVERLAP + (1.0 - OVERLAP) * slope), abs=1e-9)
+    assert out[-1] == pytest.approx(compensated(-slope, OVERLAP, RAMP), abs=1e-9)
     r, y = np.array([inputs(k * SAMPLE_TIME) for k in range(160)]).T
     expected = law(gains_of(inst, "bucket"), r, np.zeros_like(r), y)
     per_sample = int(round(SAMPLE_TIME / MACRO_STEP))

@@ -57,13 +57,17 @@
  *      fades to zero over the last band: the stop holds the cylinder and the valve closes inside
  *      its overlap instead of feeding a standing cylinder (and the LS line) at the overlap edge.
  *      Continuous in r and y; g = 1 wherever r_c or y_c is a band or more from the end. The dead-band compensation:
- *          w(v) = sign(v)*(s + (1 - s)*|v|)        for |v| >= b,
- *          w(v) = v*(s + (1 - s)*b)/b              for |v| < b   (b > 0; b = 0: w(0) = 0)
+ *          w(v) = sign(v)*(s + (1 - s)*(|v| - b))  for |v| >= b,
+ *          w(v) = v*s/b                            for |v| < b   (b > 0; b = 0: w(0) = 0)
  *      The valve spool opens nothing for |u| <= s (spool_overlap, the hydraulics' machine.toml
  *      hydraulics.spool_overlap), so w makes the opening, proportional to (|u| - s)/(1 - s), equal
- *      to |v|. Below b (spool_overlap_ramp) w runs linearly through zero instead of jumping from
- *      -s to +s: round-off in the measurement (a derivative of 1e-14) would otherwise toggle the
- *      command between -s and +s at rest.
+ *      to |v| - b beyond b. Below b (spool_overlap_ramp) w runs linearly through zero instead of
+ *      jumping from -s to +s: round-off in the measurement (a derivative of 1e-14) would otherwise
+ *      toggle the command between -s and +s at rest. The opening max(0, |v| - b) is continuous with
+ *      a slope of at most 1. An opening of |v| beyond b, with the ramp only crossing the overlap
+ *      below it, had the opening jump from 0 to b within 1 % of b: a held boom or arm whose command
+ *      sat there switched its flow on and off at a gain of about 100, and the dig cycle's dump
+ *      magnified a 1e-9 change of any parameter a thousandfold (studies/sensitivity.py).
  *  (5) I_{k+1} = I_k + Ts*e_k, except when the command is saturated and the error would drive it
  *      further (v_k > 1 and e_k > 0, or v_k < -1 and e_k < 0), or when the stroke-end limit holds
  *      the push back and the error would push further into that stop (g_k < 1 for v_k > 0 and
@@ -133,17 +137,17 @@ static double sech(double x)
     return 1.0 / cosh(x); /* cosh overflows to inf for |x| > 710: sech -> 0, as it should */
 }
 
-/* (4) w(v): the command that opens the spool by |v| beyond its overlap, ramped to zero below |v| = ramp. */
+/* (4) w(v): the command that opens the spool by |v| - ramp beyond its overlap, crossing the overlap below |v| = ramp. */
 static double compensate_dead_band(double v, double overlap, double ramp)
 {
     if (fabs(v) < ramp) {
-        return v * (overlap + (1.0 - overlap) * ramp) / ramp;
+        return v * overlap / ramp;
     }
     if (v > 0.0) {
-        return overlap + (1.0 - overlap) * v;
+        return overlap + (1.0 - overlap) * (v - ramp);
     }
     if (v < 0.0) {
-        return -overlap + (1.0 - overlap) * v;
+        return -overlap + (1.0 - overlap) * (v + ramp);
     }
     return 0.0;
 }
@@ -468,8 +472,9 @@ static const fmu_variable variables[VARIABLE_COUNT] = {
                                  "1", EXC_MACHINE_HYDRAULICS_SPOOL_OVERLAP, SPOOL_OVERLAP_RANGE,
                                  offsetof(controller, spool_overlap)),
     [VR_SPOOL_OVERLAP_RAMP] = TUNABLE("spool_overlap_ramp",
-                                      "below this |command| the dead-band compensation ramps linearly to 0 "
-                                      "(no jump between -spool_overlap and +spool_overlap); 0: the exact jump",
+                                      "below this |command| the dead-band compensation crosses the overlap "
+                                      "linearly and opens nothing; beyond it the opening is |command| minus this "
+                                      "(no jump in the spool or in the opening); 0: the exact jump",
                                       "1", EXC_MACHINE_CONTROLLER_SPOOL_OVERLAP_RAMP, SPOOL_OVERLAP_RAMP_RANGE,
                                       offsetof(controller, spool_overlap_ramp)),
     CHANNEL_VARIABLES(SWING, "swing", "angle", "measured upper-frame angle (mechanics)", 0.0, RAD, SWING),
