@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from cosim import cli
 from cosim.engine import flatten_kpis, make_bundle, run_key, run_one
 from cosim.project import ROOT
 from cosim.sweep import run_sweep
@@ -122,20 +123,22 @@ def test_a_run_gives_the_kpis_of_excavator_run(scenario, bundle, tmp_path):
     assert record.kpis != run_one(bundle, {**changes, "controller.boom.ap": 6.6}).kpis  # a parameter acts
 
 
-def test_failing_runs_are_stored_with_the_fmus_message(scenario, bundle, tmp_path):
+def test_failing_runs_are_stored_with_the_fmus_message(scenario, bundle, tmp_path, dask_scheduler, capfd):
     """A run the mechanics refuses and one with an unknown parameter are stored as failed with the
-    message `excavator run` prints; the other runs finish."""
+    message `excavator run` prints (all it prints, the FMUs' own output included); the other runs
+    finish."""
     points = [gains(1)[0], FAILING, UNKNOWN, gains(2)[1]]
-    run_sweep(points, scenario, tmp_path / "sweep", {"sweep_file": "test"}, workers=2, progress=False)
+    run_sweep(points, scenario, tmp_path / "sweep", {"sweep_file": "test"}, scheduler=dask_scheduler, progress=False)
     stored = {row["design_index"]: row for row in rows(tmp_path / "sweep")}
     assert sorted(stored) == [0, 1, 2, 3]
     assert [stored[i]["status"] for i in range(4)] == ["ok", "failed", "failed", "ok"]
+    capfd.readouterr()
     for index in (1, 2):
         assert stored[index]["kpis"] == {}
-        cli = excavator("run", str(scenario), "--out", str(tmp_path / "cli"),
-                        *(f"--set={name}={value!r}" for name, value in points[index].items()))
-        assert cli.returncode != 0
-        assert cli.stderr.strip() == f"excavator: error: {stored[index]['reason']}".strip()
+        status = cli.main(["run", str(scenario), "--out", str(tmp_path / "cli"),
+                           *(f"--set={name}={value!r}" for name, value in points[index].items())])
+        assert status != 0
+        assert capfd.readouterr().err.strip() == f"excavator: error: {stored[index]['reason']}".strip()
     assert stored[1]["reason"].startswith("mechanics: fmi2GetReal returned error at t = 0 s")
     assert "initial.payload = 100 kg is outside [0, 50] kg" in stored[1]["reason"]  # the FMU's own log line
     assert "controller.boom.apx" in stored[2]["reason"] and "controller.boom.ap" in stored[2]["reason"]
@@ -231,7 +234,7 @@ run_sweep(points, sys.argv[2], sys.argv[3], {"sweep_file": "test"}, workers=1, p
 """
 
 
-def test_a_killed_sweep_resumes_with_the_rest(scenario, tmp_path):
+def test_a_killed_sweep_resumes_with_the_rest(scenario, bundle, tmp_path, dask_scheduler):
     """The sweep process killed (SIGKILL, with its workers) after some runs: started again, it runs
     only the others, and the database holds each key once with the KPIs of an uninterrupted sweep."""
     points = gains(12) + [UNKNOWN]
@@ -248,21 +251,21 @@ def test_a_killed_sweep_resumes_with_the_rest(scenario, tmp_path):
     before = _count(out / DATABASE)
     assert 3 <= before < len(points)
     restarted = time.time()
-    run_sweep(points, scenario, out, {"sweep_file": "test"}, workers=2, progress=False)
+    run_sweep(points, scenario, out, {"sweep_file": "test"}, scheduler=dask_scheduler, progress=False)
     resumed = rows(out)
     assert len(resumed) == len(points)
     assert sum(row["finished"] >= restarted for row in resumed) == len(points) - before
     with SweepStore(out / DATABASE) as store:
         assert int(store.meta()["submitted"]) == len(points) - before  # what it ran, not only what it stored
 
-    run_sweep(points, scenario, tmp_path / "whole", {"sweep_file": "test"}, workers=2, progress=False)
-    whole = {row["key"]: row for row in rows(tmp_path / "whole")}
+    # what an uninterrupted sweep stores for each point: its index, and the record of its run here
+    whole = {run_key(bundle, point): (index, run_one(bundle, point)) for index, point in enumerate(points)}
     assert {row["key"] for row in resumed} == set(whole)
     for row in resumed:
-        reference = whole[row["key"]]
-        assert (row["design_index"], row["status"], row["reason"]) == (reference["design_index"], reference["status"],
-                                                                      reference["reason"])
-        assert same(without_timing(row["kpis"]), without_timing(reference["kpis"])), row["design_index"]
+        index, reference = whole[row["key"]]
+        assert (row["design_index"], row["status"], row["reason"]) == (index, reference.status, reference.reason)
+        assert row["parameters"] == reference.parameters
+        assert same(without_timing(row["kpis"]), without_timing(reference.kpis)), row["design_index"]
 
 
 def test_a_directory_of_another_sweep_is_refused(scenario, tmp_path):
@@ -275,7 +278,7 @@ def test_a_directory_of_another_sweep_is_refused(scenario, tmp_path):
     assert _count(out / DATABASE) == 0
 
 
-def test_excavator_sweep_runs_a_sweep_file_and_reports(tmp_path: Path):
+def test_excavator_sweep_runs_a_sweep_file_and_reports(tmp_path: Path, capfd):
     """`excavator sweep` end to end: a 2 x 2 grid of a sweep file on two local workers, every run
     in the database, runs.csv, the report with the best runs, and a bad sweep file refused in one
     line before anything runs."""
@@ -311,7 +314,8 @@ rank_by = "tip_error_mm.max_distance"
     assert best.count("`excavator run ") == 4 and "--set controller.boom.ap=" in best
     assert (out / "runs.csv").is_file() and (out / "figures" / "heatmap_tip_error_mm.max_distance.png").is_file()
     sweep_file.write_text(sweep_file.read_text().replace("valves.spool_overlap", "valves.spool_overlapp"))
-    bad = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(sweep_file), "--out", str(tmp_path / "b")],
-                         capture_output=True, text=True, cwd=ROOT, timeout=120)
-    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
-    assert str(sweep_file) in bad.stderr and "did you mean" in bad.stderr and not (tmp_path / "b").exists()
+    capfd.readouterr()
+    assert cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "b")]) == 2  # in this process
+    bad = capfd.readouterr().err
+    assert len(bad.strip().splitlines()) == 1
+    assert str(sweep_file) in bad and "did you mean" in bad and not (tmp_path / "b").exists()
