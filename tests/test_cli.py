@@ -1,7 +1,9 @@
 """The `excavator plan` command: what it writes, and how it refuses bad scenario files."""
 from __future__ import annotations
 
+import filecmp
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -20,10 +22,16 @@ def excavator(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "cosim.cli", *args], capture_output=True, text=True, cwd=ROOT)
 
 
-def test_plan_writes_csv_json_and_figures(tmp_path: Path):
+@pytest.fixture(scope="module")
+def leveling_plan(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    """`excavator plan` of the leveling, once for the module: the command and its output directory."""
+    out = tmp_path_factory.mktemp("plan") / "leveling"
+    return excavator("plan", str(ROOT / "scenarios" / "leveling.toml"), "--out", str(out)), out
+
+
+def test_plan_writes_csv_json_and_figures(leveling_plan):
     """plan.csv (time + named columns), plan.json (units of every column) and the three figures."""
-    out = tmp_path / "leveling"
-    result = excavator("plan", str(ROOT / "scenarios" / "leveling.toml"), "--out", str(out))
+    result, out = leveling_plan
     assert result.returncode == 0, result.stderr
     columns = read_csv(out / "plan.csv")
     assert list(columns)[0] == "time"
@@ -63,31 +71,37 @@ BAD_SCENARIOS = {
 
 
 @pytest.mark.parametrize("case", BAD_SCENARIOS)
-def test_bad_scenario_is_one_line_error_and_writes_nothing(tmp_path: Path, case: str):
-    """A bad scenario exits 2 with one line naming the file and the key, and writes no output."""
+def test_bad_scenario_is_one_line_error_and_writes_nothing(tmp_path: Path, case: str, capsys):
+    """A bad scenario exits 2 with one line naming the file and the key, and writes no output.
+    (In this process: the exit status through the command itself is test_missing_scenario_file's.)"""
     text, key, words = BAD_SCENARIOS[case]
     scenario = tmp_path / "bad.toml"
     scenario.write_text(text)
     out = tmp_path / "out"
-    result = excavator("plan", str(scenario), "--out", str(out))
-    assert result.returncode == 2
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1, result.stderr
+    assert cli.main(["plan", str(scenario), "--out", str(out)]) == 2
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert len(lines) == 1, captured.err
     assert lines[0].startswith(f"excavator: error: {scenario}: {key}")
     assert words in lines[0]
     assert not out.exists()
     assert list(tmp_path.iterdir()) == [scenario]
 
 
-def test_failed_plan_keeps_previous_results(tmp_path: Path):
-    """A failing run leaves an earlier, complete output directory as it was."""
+def test_failed_plan_keeps_previous_results(tmp_path: Path, leveling_plan, capsys):
+    """A failing run leaves an earlier, complete output directory as it was (a copy of the
+    module's complete plan output)."""
     out = tmp_path / "out"
-    assert excavator("plan", str(ROOT / "scenarios" / "leveling.toml"), "--out", str(out)).returncode == 0
+    completed, complete = leveling_plan
+    assert completed.returncode == 0, completed.stderr
+    shutil.copytree(complete, out)
     before = (out / "plan.csv").read_bytes()
     bad = tmp_path / "bad.toml"
     bad.write_text(LEVELING.replace("[7500.0, 0.0, -1000.0]", "[15000.0, 0.0, -1000.0]"))
-    assert excavator("plan", str(bad), "--out", str(out)).returncode == 2
+    assert cli.main(["plan", str(bad), "--out", str(out)]) == 2
+    assert "no bucket pitch reaches" in capsys.readouterr().err
     assert (out / "plan.csv").read_bytes() == before
+    assert not filecmp.dircmp(complete, out).diff_files
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.toml", "out"]
 
 
@@ -206,9 +220,10 @@ def test_fmu_whose_binary_cannot_be_loaded(tmp_path: Path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Mechanics.fmu", "leveling.toml", "system.toml"]
 
 
-def test_excavator_sweep_reports_a_failed_point_with_its_settings(tmp_path: Path):
+def test_excavator_sweep_reports_a_failed_point_with_its_settings(tmp_path: Path, dask_scheduler, capsys):
     """A sweep point the master refuses (a sample time that is no whole multiple of the macro
-    step): stored as failed, and `excavator sweep` names it with its settings and the reason."""
+    step): stored as failed, and `excavator sweep` names it with its settings and the reason (on
+    the tests' shared cluster: the local one `excavator sweep` starts is test_sweep_engine's)."""
     (tmp_path / "short.toml").write_text(LEVELING.replace("time_s = 10.0", "time_s = 1.0")
                                          .replace("[5500.0, 0.0, -1000.0]", "[7400.0, 0.0, -1000.0]"))
     sweep_file = tmp_path / "grid.toml"
@@ -225,8 +240,9 @@ values = [0.0025, 0.005]
 keep = ["tip_error_mm.max_distance"]
 rank_by = "tip_error_mm.max_distance"
 """)
-    result = excavator("sweep", str(sweep_file), "--out", str(tmp_path / "out"), "--workers", "1")
-    assert result.returncode == 0, result.stderr
-    assert "2 points, 2 runs stored (1 failed)" in result.stdout
+    status = cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "out"), "--scheduler", dask_scheduler])
+    result = capsys.readouterr()
+    assert status == 0, result.err
+    assert "2 points, 2 runs stored (1 failed)" in result.out
     assert ("  failed: point 0 (controller.sample_time=0.0025): controller.sample_time = 0.0025 s must be a whole "
-            "multiple of the macro step 0.001 s") in result.stdout
+            "multiple of the macro step 0.001 s") in result.out
