@@ -475,21 +475,26 @@ def test_excavator_run_writes_the_contract(tmp_path: Path):
     assert "tip_path_xz.png" in figures and "pressures.png" in figures
 
 
-def test_excavator_run_bad_set_and_failure_write_nothing(tmp_path: Path):
+def test_excavator_run_bad_set_and_failure_write_nothing(tmp_path: Path, capfd):
     """An unknown --set name is a one-line error with near matches; an FMU failure names the FMU,
-    the time and its log; neither leaves an output directory."""
+    the time and its log; neither leaves an output directory. (The command in this process, what
+    it writes to the file descriptors captured: its exit status as a process is
+    test_excavator_run_writes_the_contract's.)"""
+    from cosim import cli
+
     out = tmp_path / "out"
     scenario = short_scenario(tmp_path)
-    bad = excavator("run", str(scenario), "--out", str(out), "--set", "controller.boom.app=7")
-    assert bad.returncode == 2
-    assert len(bad.stderr.strip().splitlines()) == 1 and "did you mean controller.boom.ap" in bad.stderr
+    capfd.readouterr()
+    assert cli.main(["run", str(scenario), "--out", str(out), "--set", "controller.boom.app=7"]) == 2
+    bad = capfd.readouterr().err
+    assert len(bad.strip().splitlines()) == 1 and "did you mean controller.boom.ap" in bad
     failing = tmp_path / "failing.toml"
     failing.write_text(scenario.read_text().replace("macro_step_s = 0.001", "macro_step_s = 0.05")
                        .replace("output_interval_s = 0.01", "output_interval_s = 0.05"))
-    failed = excavator("run", str(failing), "--out", str(out), "--set", "mechanics.solver.max_step=1e-5",
-                       "--set", "controller.sample_time=0.05")
-    assert failed.returncode == 1
-    assert "mechanics: fmi2DoStep returned" in failed.stderr and "integrator steps" in failed.stderr
+    assert cli.main(["run", str(failing), "--out", str(out), "--set", "mechanics.solver.max_step=1e-5",
+                     "--set", "controller.sample_time=0.05"]) == 1
+    failed = capfd.readouterr().err
+    assert "mechanics: fmi2DoStep returned" in failed and "integrator steps" in failed
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["failing.toml", "short.toml"]
 

@@ -110,13 +110,17 @@ def test_fmpy_runs_the_exported_leveling(archive: Path):
     assert np.linalg.norm(expected[-1] - expected[0]) > 1.9, "the tip travelled the leveling line"
 
 
-def test_a_bad_export_is_one_line_and_writes_nothing(tmp_path: Path):
-    """An unknown or bound parameter is a one-line error naming it; no archive, no staging file."""
+def test_a_bad_export_is_one_line_and_writes_nothing(tmp_path: Path, capfd):
+    """An unknown or bound parameter is a one-line error naming it; no archive, no staging file.
+    (The command in this process: its exit status as a process is the archive fixture's.)"""
+    from cosim import cli
+
     target = tmp_path / "out.ssp"
     for assignment, message in (("boom.bor=0.1", "did you mean boom.bore"),
                                 ("mechanics.boom.bore=0.1", "bound to the system parameter boom.bore")):
-        result = subprocess.run([sys.executable, "-m", "cosim.cli", "export", str(LEVELING), "--out", str(target),
-                                 "--set", assignment], capture_output=True, text=True, cwd=ROOT)
-        assert result.returncode == 2 and len(result.stderr.strip().splitlines()) == 1
-        assert message in result.stderr
+        capfd.readouterr()
+        assert cli.main(["export", str(LEVELING), "--out", str(target), "--set", assignment]) == 2
+        error = capfd.readouterr().err
+        assert len(error.strip().splitlines()) == 1
+        assert message in error
     assert not list(tmp_path.iterdir())
