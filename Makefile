@@ -13,8 +13,10 @@ SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 run: setup
 	$(BIN)/excavator run scenarios/dig_cycle.toml
 
+# the tests in one process per core (pytest-xdist), each process taking over another's queued tests when
+# it runs out: the test modules' own fixtures stay together
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto --dist worksteal
 
 setup: system venv build
 
