@@ -220,10 +220,9 @@ def test_fmu_whose_binary_cannot_be_loaded(tmp_path: Path, monkeypatch, capsys):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["Mechanics.fmu", "leveling.toml", "system.toml"]
 
 
-def test_excavator_sweep_reports_a_failed_point_with_its_settings(tmp_path: Path, dask_scheduler, capsys):
+def test_excavator_sweep_reports_a_failed_point_with_its_settings(tmp_path: Path, capsys):
     """A sweep point the master refuses (a sample time that is no whole multiple of the macro
-    step): stored as failed, and `excavator sweep` names it with its settings and the reason (on
-    the tests' shared cluster: the local one `excavator sweep` starts is test_sweep_engine's)."""
+    step): stored as failed, and `excavator sweep` names it with its settings and the reason."""
     (tmp_path / "short.toml").write_text(LEVELING.replace("time_s = 10.0", "time_s = 1.0")
                                          .replace("[5500.0, 0.0, -1000.0]", "[7400.0, 0.0, -1000.0]"))
     sweep_file = tmp_path / "grid.toml"
@@ -240,7 +239,7 @@ values = [0.0025, 0.005]
 keep = ["tip_error_mm.max_distance"]
 rank_by = "tip_error_mm.max_distance"
 """)
-    status = cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "out"), "--scheduler", dask_scheduler])
+    status = cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "out"), "--workers", "1"])
     result = capsys.readouterr()
     assert status == 0, result.err
     assert "2 points, 2 runs stored (1 failed)" in result.out

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 import threading
+from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
 
@@ -70,6 +71,23 @@ def scenario(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def bundle(scenario):
     return make_bundle(scenario)
+
+
+@pytest.fixture(scope="module")
+def dask_scheduler() -> Iterator[str]:
+    """The address of a LocalCluster of one single-threaded worker process, for the sweeps here that
+    only need some cluster: one start for the module (each costs about 3 s of CPU per worker
+    process, the nanny's and the worker's imports), closed with it (idle, a cluster's heartbeats
+    take CPU too). The local cluster `excavator sweep` starts, and the cluster of separate
+    processes that loses a worker, are their tests' own."""
+    from distributed import Client, LocalCluster
+
+    from cosim.sweep import _local_cluster
+
+    with _local_cluster(LocalCluster, 1) as cluster:
+        with Client(cluster) as client:
+            client.wait_for_workers(1, timeout=60)
+        yield cluster.scheduler_address
 
 
 def gains(count: int) -> list[dict[str, float]]:
