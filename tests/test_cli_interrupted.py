@@ -12,7 +12,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Iterator
 
 import pytest
 
@@ -52,6 +52,18 @@ def assert_complete(directory: Path) -> None:
     for figure in FIGURES:
         data = (directory / "figures" / figure).read_bytes()
         assert data.startswith(b"\x89PNG\r\n\x1a\n") and data.endswith(b"IEND\xaeB`\x82")
+
+
+@pytest.fixture(autouse=True)
+def ctrl_c_as_a_shell_delivers_it() -> Iterator[None]:
+    """SIGINT raises KeyboardInterrupt here and is at its default in the runs started from here, as
+    from a user's shell, whatever the test runner left: a pytest-xdist worker process was found with
+    SIGINT ignored after other modules' tests, and an ignored signal stays ignored across exec."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 @pytest.fixture(scope="module")
