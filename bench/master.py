@@ -14,7 +14,6 @@ as `excavator run` does.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import time
 
 from fmpy.fmi2 import FMU2Slave
