@@ -182,23 +182,6 @@ static int coupled_step(coupling_run *run, long k)
     return status;
 }
 
-int coupling_steps(coupling_run *run, long first, long last)
-{
-    if (first == 0 && first < last && run->interpolate) {
-        int status = read_start(run);
-        if (status) {
-            return status;
-        }
-    }
-    for (long k = first; k < last; ++k) {
-        int status = coupled_step(run, k);
-        if (status) {
-            return status;
-        }
-    }
-    return 0;
-}
-
 /* Every record's outputs at step k into its row of the table. */
 static int take_records(coupling_run *run, long k)
 {

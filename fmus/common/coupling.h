@@ -120,12 +120,8 @@ typedef struct {
     coupling_failure failure;
 } coupling_run;
 
-/* The coupled FMUs' macro steps first .. last - 1, alone. Returns 0, the failed call's status or
- * COUPLING_NOT_FINITE (details in run->failure). */
-COUPLING_API int coupling_steps(coupling_run *run, long first, long last);
-
 /* Macro steps first .. last - 1 of the whole run: records, sampled FMUs and coupled FMUs (above).
- * Returns as coupling_steps. */
+ * Returns 0, the failed call's status or COUPLING_NOT_FINITE (details in run->failure). */
 COUPLING_API int coupling_run_steps(coupling_run *run, long first, long last);
 
 /* The run's end at step k: the record of k when it is a record instant, then coupling_read. */
