@@ -286,6 +286,17 @@ def resolve_parameters(system: System, parameters: dict[str, float]) -> dict[str
     return resolved
 
 
+def output_columns(outputs: dict[str, list[str]], table: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+    """A column per `<instance>.<variable>` of a table whose rows hold every component's Real
+    outputs, the components in the order of outputs."""
+    columns, offset = {}, 0
+    for name, names in outputs.items():
+        for i, variable in enumerate(names):
+            columns[f"{name}.{variable}"] = table[:, offset + i]
+        offset += len(names)
+    return columns
+
+
 class Records:
     """Every component's Real outputs at the record instants, into arrays allocated once for the run."""
 
@@ -311,12 +322,7 @@ class Records:
 
     def result(self) -> tuple[NDArray[np.float64], dict[str, NDArray[np.float64]]]:
         """The record times, and a column per `<instance>.<variable>`."""
-        columns, offset = {}, 0
-        for name, names in self._names.items():
-            for i, variable in enumerate(names):
-                columns[f"{name}.{variable}"] = self._table[:self._count, offset + i]
-            offset += len(names)
-        return self._times[:self._count], columns
+        return self._times[:self._count], output_columns(self._names, self._table[:self._count])
 
 
 class CoSimulation:
@@ -493,11 +499,7 @@ class CoSimulation:
             progress(1.0)
         wall, cpu = time.perf_counter() - started, time.process_time() - cpu_started
         times = t0 + np.arange(0, steps + 1, every) * h
-        columns, offset = {}, 0
-        for name, names in outputs.items():
-            for i, variable in enumerate(names):
-                columns[f"{name}.{variable}"] = table[:, offset + i]
-            offset += len(names)
+        columns = output_columns(outputs, table)
         jumps = np.max(np.abs(np.diff(history[:steps], axis=0)), axis=0) if steps > 1 else np.zeros(width)
         names = [n for link in coupled for n in link.names]
         mismatch = self._interface_energy(history, slopes, names, jacobi, extrapolate, h) * h
