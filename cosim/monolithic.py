@@ -97,8 +97,8 @@ class Monolithic(CoSimulation):
     complete_every_step = False  # call fmi2CompletedIntegratorStep also where no FMU needs it
 
     def run(self, progress: Callable[[float], None] | None = None) -> RunResult:
-        from scikits.odes import ode  # here: a co-simulation run needs the ALGORITHM name alone, not CVODE
-        from scikits.odes.sundials.cvode import StatusEnum
+        # here: a co-simulation run needs the ALGORITHM name alone, not CVODE
+        from scikits.odes.sundials.cvode import CVODE, StatusEnum
 
         settings, plan = self.settings, self.plan
         h = settings.macro_step
@@ -128,13 +128,14 @@ class Monolithic(CoSimulation):
         # after each step; else it runs to the segment's end in one call
         one_step = self.complete_every_step or any(i.description.modelExchange.needsCompletedIntegratorStep
                                                    for i in coupled)
-        solver = ode("cvode", system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
+        solver = CVODE(system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
                      nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
                      one_step_compute=one_step, err_handler=system.solver_said)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
         k = 0
         restarts = solver_steps = 0
+        restarted_by_reinit = False
         t = t0
         while True:
             # the instants of the co-simulation's grid: records and samples
@@ -161,8 +162,18 @@ class Monolithic(CoSimulation):
             following = min(steps, (k // multiple + 1) * multiple, (k // every + 1) * every)
             t_next = min(t0 + following * h, next_event)
             system.segment(t, t_next - t)
-            system.restart()
-            solver.init_step(0.0, y)
+            # CVODE's own restart (CVodeReInit: order 1, a new Jacobian at its first step) keeping
+            # its memory and options, where init_step also rebuilds the linear solver and calls
+            # both callbacks once more: 0.87 of the dig cycle's time, results equal to the bit.
+            # Its stop time is given again (SUNDIALS drops it once reached). One step per call
+            # restarts through init_step: scikits.odes keeps every stop reached since the last
+            # init_step and copies them all at each call.
+            if restarted_by_reinit:
+                solver.reinit_IC(0.0, y)
+                solver.set_options(tstop=1.0)
+            else:
+                solver.init_step(0.0, y)
+                restarted_by_reinit = not one_step
             tau, landed_on_event = 0.0, False
             while tau < 1.0:
                 result = solver.step(1.0)  # to tstop = 1, or one step towards it
@@ -282,7 +293,7 @@ class _CoupledODE:
         self._flags = (ctypes.c_int * 2)()
         self.next_event_time = float("inf")
         self.jacobians = 0
-        self._restarted = False
+        self._solver_y = self._solver_ydot = None
         self.rhs_calls, self.rhs_seconds = 0, 0.0
         self.interrupted = False  # a Ctrl-C came inside a callback
         self.solver_log: collections.deque[str] = collections.deque(maxlen=5)
@@ -296,14 +307,25 @@ class _CoupledODE:
     def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
         try:
             started = time.perf_counter()
-            self._y[:] = y
-            status = self._rates(self._address, tau, self._y_address, self._ydot_address)
-            ydot[:] = self._ydot
+            if y is not self._solver_y or ydot is not self._solver_ydot:
+                self._bind_solver_arrays(y, ydot)
+            status = self._rates(self._address, tau, self._solver_y_address, self._solver_ydot_address)
             self.rhs_calls += 1
             self.rhs_seconds += time.perf_counter() - started
             return self._solver_status(status)
         except KeyboardInterrupt:
             return self._interrupted()
+
+    def _bind_solver_arrays(self, y: np.ndarray, ydot: np.ndarray) -> None:
+        """The C right-hand side reads and writes the solver's own arrays: scikits.odes hands the
+        same two float64 vectors to every call between restarts (holding them keeps their
+        addresses valid)."""
+        for array in (y, ydot):
+            if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != (self.state_count,):
+                raise TypeError(f"the solver passed a {array.dtype} array of shape {array.shape}: "
+                                f"{self.state_count} contiguous float64 values expected")
+        self._solver_y, self._solver_ydot = y, ydot
+        self._solver_y_address, self._solver_ydot_address = _data(y), _data(ydot)
 
     def solver_said(self, code: int, module: bytes, function: bytes, message: bytes, user_data=None) -> None:
         """CVODE's warnings and errors, kept for an error report instead of printed on stderr."""
@@ -315,10 +337,6 @@ class _CoupledODE:
         self.interrupted = True
         return -1
 
-    def restart(self) -> None:
-        """The solver restarts (a new segment): see jacobian()."""
-        self._restarted = True
-
     def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
         try:
             return self._jacobian_into(tau, y, fy, jacobian)
@@ -326,15 +344,6 @@ class _CoupledODE:
             return self._interrupted()
 
     def _jacobian_into(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
-        # scikits.odes' init_step evaluates the Jacobian once at the segment's start, which CVODE
-        # then does not use (its first step asks for its own): that request gets the last one
-        # computed instead of a state_count evaluations (results bitwise equal, even with zeros
-        # served there: measured on the leveling and the dig cycle)
-        if self._restarted and self.jacobians:
-            self._restarted = False
-            jacobian[:, :] = self._jacobian_buffer
-            return 0
-        self._restarted = False
         self._y[:] = y
         if self.exact_jacobian:
             status = self._jacobian_exact(self._address, tau, self._y_address, self._jacobian_address,
