@@ -5,7 +5,8 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 BUILD := build
-SYSTEM_PACKAGES := cmake gcc make pkg-config libsundials-dev python3-dev python3-venv
+# gcc-mingw-w64-x86-64 cross-builds the FMUs' win64 binaries, wine64 runs them in the tests
+SYSTEM_PACKAGES := cmake gcc make pkg-config libsundials-dev python3-dev python3-venv gcc-mingw-w64-x86-64 wine64
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 .PHONY: run test setup system venv build clean

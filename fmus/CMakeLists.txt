@@ -58,6 +58,19 @@ set_target_properties(excavator_monolithic PROPERTIES LIBRARY_OUTPUT_DIRECTORY $
 #                    needed to compile it elsewhere, listed in the XML's SourceFiles),
 #                    documentation/index.html, and resources/ when the describe program wrote
 #                    any (a model's default table, fmu_model.table_file).
+#
+# With the mingw-w64 cross compiler there (Debian's gcc-mingw-w64-x86-64; make installs it), every
+# FMU also carries binaries/win64/<NAME>.dll, cross-built from the same sources by the project
+# fmus/win64 (ExternalProject at the end of this file, toolchain cmake/mingw-w64-x86_64.cmake).
+find_program(MINGW_C_COMPILER x86_64-w64-mingw32-gcc)
+if(MINGW_C_COMPILER)
+    set(FMU_WIN64 ON)
+    set(WIN64_BINARY_DIR ${CMAKE_BINARY_DIR}/win64)
+else()
+    set(FMU_WIN64 OFF)
+    message(WARNING "x86_64-w64-mingw32-gcc not found: the FMUs carry no binaries/win64 "
+                    "(install gcc-mingw-w64-x86-64; make does)")
+endif()
 set(FMU_COMMON_DIR ${CMAKE_CURRENT_SOURCE_DIR}/common)
 set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmus)
 set(FMU_FRAMEWORK_HEADERS
@@ -107,9 +120,12 @@ function(add_fmu)
         COMMAND ${FMU_NAME}_describe ${work} ${compiled_names}
         DEPENDS ${FMU_NAME}_describe
         COMMENT "Describing ${FMU_NAME} (modelDescription.xml, GUID)")
+    # one target owns the description, which the binaries (GUID header) and the zip need
+    add_custom_target(${FMU_NAME}_description DEPENDS ${work}/modelDescription.xml ${work}/fmu_guid.h
+                                                      ${work}/index.html)
 
     add_library(${FMU_NAME} SHARED ${compiled} ${work}/fmu_guid.h)
-    add_dependencies(${FMU_NAME} machine_defaults)
+    add_dependencies(${FMU_NAME} machine_defaults ${FMU_NAME}_description)
     target_include_directories(${FMU_NAME} PRIVATE ${FMU_COMMON_DIR} ${FMU_COMMON_DIR}/fmi2 ${GENERATED_DIR} ${work})
     # Only fmi2* are exported (hidden visibility, FMI2_Export); libgcc linked in, so that the
     # binary needs nothing beyond libc and libm; no undefined symbol left for the loader to find.
@@ -117,6 +133,25 @@ function(add_fmu)
     target_link_libraries(${FMU_NAME} PRIVATE ${FMU_LIBRARIES} m)
     set_target_properties(${FMU_NAME} PROPERTIES PREFIX "" OUTPUT_NAME ${FMU_NAME}
                                                  LIBRARY_OUTPUT_DIRECTORY ${work}/lib)
+
+    # the win64 DLL: the same compiled sources, with the same include directories (those of the
+    # framework, of the generated headers and of each source)
+    set(win64_commands "")
+    set(win64_dll "")
+    if(FMU_WIN64)
+        set(includes ${FMU_COMMON_DIR} ${FMU_COMMON_DIR}/fmi2 ${GENERATED_DIR} ${work})
+        foreach(source ${compiled})
+            get_filename_component(directory ${source} DIRECTORY)
+            list(APPEND includes ${directory})
+        endforeach()
+        list(REMOVE_DUPLICATES includes)
+        set_property(GLOBAL APPEND PROPERTY WIN64_FMU_LIST
+                     "win64_fmu(${FMU_NAME} SOURCES ${compiled} INCLUDES ${includes})")
+        set_property(GLOBAL APPEND PROPERTY WIN64_FMU_NAMES ${FMU_NAME})
+        set(win64_dll ${WIN64_BINARY_DIR}/dll/${FMU_NAME}.dll)
+        set(win64_commands COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/win64
+                           COMMAND ${CMAKE_COMMAND} -E copy ${win64_dll} ${stage}/binaries/win64/${FMU_NAME}.dll)
+    endif()
 
     set(fmu ${FMU_OUTPUT_DIRECTORY}/${FMU_NAME}.fmu)
     add_custom_command(
@@ -126,14 +161,18 @@ function(add_fmu)
                 ${stage}/documentation ${FMU_OUTPUT_DIRECTORY}
         COMMAND ${CMAKE_COMMAND} -E copy ${work}/modelDescription.xml ${stage}/
         COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}> ${stage}/binaries/linux64/${FMU_NAME}.so
+        ${win64_commands}
         COMMAND ${CMAKE_COMMAND} -E copy ${shipped} ${stage}/sources/
         COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage}/documentation/
         COMMAND ${CMAKE_COMMAND} -DSTAGE=${stage} -DRESOURCES=${work}/resources -DFMU=${fmu}
                 -P ${FMU_COMMON_DIR}/fmu_package.cmake
         DEPENDS ${FMU_NAME} ${work}/modelDescription.xml ${work}/index.html ${shipped}
-                ${FMU_COMMON_DIR}/fmu_package.cmake
+                ${FMU_COMMON_DIR}/fmu_package.cmake ${win64_dll}
         COMMENT "Packaging ${fmu}")
     add_custom_target(${FMU_NAME}_fmu ALL DEPENDS ${fmu})
+    if(FMU_WIN64)
+        add_dependencies(${FMU_NAME}_fmu win64_binaries)
+    endif()
 endfunction()
 
 # A test model of the framework itself (tests/test_fmu_framework.py), kept apart from the machine's FMUs.
@@ -149,3 +188,36 @@ foreach(model mechanics hydraulics)
         add_subdirectory(${model})
     endif()
 endforeach()
+
+# The win64 DLLs of every FMU above and the test host tests/fmu_sequence_host.c, cross-built in
+# build/win64 from the list of each FMU's sources and include directories written here.
+if(FMU_WIN64)
+    include(ExternalProject)
+    get_property(win64_list GLOBAL PROPERTY WIN64_FMU_LIST)
+    get_property(win64_names GLOBAL PROPERTY WIN64_FMU_NAMES)
+    list(JOIN win64_list "\n" win64_lines)
+    file(CONFIGURE OUTPUT ${CMAKE_BINARY_DIR}/win64_fmus.cmake CONTENT "${win64_lines}\n" @ONLY)
+    set(win64_outputs ${WIN64_BINARY_DIR}/bin/fmu_sequence_host.exe)
+    set(win64_describe "")
+    foreach(name ${win64_names})
+        list(APPEND win64_outputs ${WIN64_BINARY_DIR}/dll/${name}.dll)
+        list(APPEND win64_describe ${name}_description)
+    endforeach()
+    ExternalProject_Add(win64_binaries
+        SOURCE_DIR ${CMAKE_CURRENT_SOURCE_DIR}/win64
+        BINARY_DIR ${WIN64_BINARY_DIR}
+        CMAKE_ARGS -DCMAKE_TOOLCHAIN_FILE=${CMAKE_CURRENT_SOURCE_DIR}/cmake/mingw-w64-x86_64.cmake
+                   -DCMAKE_BUILD_TYPE=${CMAKE_BUILD_TYPE} -DFMU_LIST=${CMAKE_BINARY_DIR}/win64_fmus.cmake
+                   -DFMI2_HEADERS=${FMU_COMMON_DIR}/fmi2
+                   -DTEST_HOST=${CMAKE_CURRENT_SOURCE_DIR}/../tests/fmu_sequence_host.c
+        BUILD_ALWAYS ON
+        INSTALL_COMMAND ""
+        BUILD_BYPRODUCTS ${win64_outputs}
+        DEPENDS machine_defaults ${win64_describe})
+endif()
+
+# The same test host for linux64, beside the win64 one (tests/test_win64.py).
+add_executable(fmu_sequence_host ${CMAKE_CURRENT_SOURCE_DIR}/../tests/fmu_sequence_host.c)
+target_include_directories(fmu_sequence_host PRIVATE ${FMU_COMMON_DIR}/fmi2)
+target_link_libraries(fmu_sequence_host PRIVATE ${CMAKE_DL_LIBS})
+set_target_properties(fmu_sequence_host PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)

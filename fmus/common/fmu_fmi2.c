@@ -31,6 +31,9 @@
  * size, as in Model Exchange, where it is taken in Event Mode at its instant; the values read
  * after the step are those just before any event at t + h (its left limit).
  */
+#if defined(__MINGW32__) && !defined(__USE_MINGW_ANSI_STDIO)
+#define __USE_MINGW_ANSI_STDIO 1 /* C99's printf (%zu) on Windows too, not msvcrt's */
+#endif
 #include <errno.h>
 #include <float.h>
 #include <math.h>
@@ -45,7 +48,9 @@
 #include "fmu_guid.h"
 #include "fmu_model.h"
 
-#if defined(__GNUC__)
+#if defined(__MINGW32__)
+#define FMU_PRINTF(format_index, first_arg) __attribute__((format(gnu_printf, format_index, first_arg)))
+#elif defined(__GNUC__)
 #define FMU_PRINTF(format_index, first_arg) __attribute__((format(printf, format_index, first_arg)))
 #else
 #define FMU_PRINTF(format_index, first_arg)
@@ -645,7 +650,8 @@ static int hex_digit(char c)
 }
 
 /* The local path of <location>/<file> for a file: URI (file:///abs, file:/abs, file://localhost/abs;
- * percent-encoded octets decoded). 0 on success, else nonzero with why[]. */
+ * percent-encoded octets decoded; on Windows file:///C:/abs is C:/abs). 0 on success, else nonzero
+ * with why[]. */
 static int resource_path(const char *location, const char *file, char *path, size_t size, char *why,
                          size_t why_size)
 {
@@ -668,6 +674,11 @@ static int resource_path(const char *location, const char *file, char *path, siz
         snprintf(why, why_size, "fmuResourceLocation %s names no local absolute path", location);
         return 1;
     }
+#ifdef _WIN32
+    if (((p[1] >= 'A' && p[1] <= 'Z') || (p[1] >= 'a' && p[1] <= 'z')) && p[2] == ':') {
+        ++p; /* a drive letter: the path starts there (RFC 8089, appendix E.2) */
+    }
+#endif
     for (; *p != '\0' && n + 1 < size; ++p) {
         if (*p == '%') {
             const int high = hex_digit(p[1]), low = high < 0 ? -1 : hex_digit(p[2]);
