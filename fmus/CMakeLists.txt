@@ -75,6 +75,7 @@ set(FMU_COMMON_DIR ${CMAKE_CURRENT_SOURCE_DIR}/common)
 set(FMU_OUTPUT_DIR ${CMAKE_BINARY_DIR}/fmus)
 set(FMU_FRAMEWORK_HEADERS
     ${FMU_COMMON_DIR}/fmu_model.h ${FMU_COMMON_DIR}/fmu_categories.h ${FMU_COMMON_DIR}/shared_ranges.h
+    ${FMU_COMMON_DIR}/fmu_instance_info.h
     ${FMU_COMMON_DIR}/fmi2/fmi2Functions.h ${FMU_COMMON_DIR}/fmi2/fmi2FunctionTypes.h
     ${FMU_COMMON_DIR}/fmi2/fmi2TypesPlatform.h)
 
@@ -115,14 +116,14 @@ function(add_fmu)
     target_include_directories(${FMU_NAME}_describe PRIVATE ${FMU_COMMON_DIR} ${GENERATED_DIR})
     target_link_libraries(${FMU_NAME}_describe PRIVATE ${FMU_LIBRARIES} m)
     add_custom_command(
-        OUTPUT ${work}/modelDescription.xml ${work}/fmu_guid.h ${work}/index.html
-        COMMAND ${CMAKE_COMMAND} -E make_directory ${work}/resources
+        OUTPUT ${work}/modelDescription.xml ${work}/fmu_guid.h ${work}/index.html ${work}/fmi3/modelDescription.xml
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${work}/resources ${work}/fmi3
         COMMAND ${FMU_NAME}_describe ${work} ${compiled_names}
         DEPENDS ${FMU_NAME}_describe
         COMMENT "Describing ${FMU_NAME} (modelDescription.xml, GUID)")
     # one target owns the description, which the binaries (GUID header) and the zip need
     add_custom_target(${FMU_NAME}_description DEPENDS ${work}/modelDescription.xml ${work}/fmu_guid.h
-                                                      ${work}/index.html)
+                                                      ${work}/index.html ${work}/fmi3/modelDescription.xml)
 
     add_library(${FMU_NAME} SHARED ${compiled} ${work}/fmu_guid.h)
     add_dependencies(${FMU_NAME} machine_defaults ${FMU_NAME}_description)
@@ -173,6 +174,35 @@ function(add_fmu)
     if(FMU_WIN64)
         add_dependencies(${FMU_NAME}_fmu win64_binaries)
     endif()
+
+    # The FMI 3.0 variant, <output>/fmi3/<NAME>.fmu: the same sources with the FMI 3.0 layer
+    # (fmu_fmi3.c) over the framework, whose fmi2* stay inside (FMI2_Export empty); its description
+    # fmi3/modelDescription.xml from the same table; binaries/x86_64-linux (FMI 3.0's platform name).
+    add_library(${FMU_NAME}_fmi3 SHARED ${compiled} ${FMU_COMMON_DIR}/fmu_fmi3.c ${work}/fmu_guid.h)
+    add_dependencies(${FMU_NAME}_fmi3 machine_defaults ${FMU_NAME}_description)
+    target_include_directories(${FMU_NAME}_fmi3 PRIVATE ${FMU_COMMON_DIR} ${FMU_COMMON_DIR}/fmi2
+                               ${FMU_COMMON_DIR}/fmi3 ${GENERATED_DIR} ${work})
+    target_compile_definitions(${FMU_NAME}_fmi3 PRIVATE "FMI2_Export=")
+    target_link_options(${FMU_NAME}_fmi3 PRIVATE -static-libgcc -Wl,--no-undefined -Wl,--exclude-libs,ALL)
+    target_link_libraries(${FMU_NAME}_fmi3 PRIVATE ${FMU_LIBRARIES} m)
+    set_target_properties(${FMU_NAME}_fmi3 PROPERTIES PREFIX "" OUTPUT_NAME ${FMU_NAME}
+                                                      LIBRARY_OUTPUT_DIRECTORY ${work}/lib_fmi3)
+    set(fmu3 ${FMU_OUTPUT_DIRECTORY}/fmi3/${FMU_NAME}.fmu)
+    set(stage3 ${work}/stage_fmi3)
+    add_custom_command(
+        OUTPUT ${fmu3}
+        COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage3}
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${stage3}/binaries/x86_64-linux ${stage3}/documentation
+                ${FMU_OUTPUT_DIRECTORY}/fmi3
+        COMMAND ${CMAKE_COMMAND} -E copy ${work}/fmi3/modelDescription.xml ${stage3}/
+        COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}_fmi3> ${stage3}/binaries/x86_64-linux/${FMU_NAME}.so
+        COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage3}/documentation/
+        COMMAND ${CMAKE_COMMAND} -DSTAGE=${stage3} -DRESOURCES=${work}/resources -DFMU=${fmu3}
+                -P ${FMU_COMMON_DIR}/fmu_package.cmake
+        DEPENDS ${FMU_NAME}_fmi3 ${work}/fmi3/modelDescription.xml ${work}/index.html
+                ${FMU_COMMON_DIR}/fmu_package.cmake
+        COMMENT "Packaging ${fmu3}")
+    add_custom_target(${FMU_NAME}_fmu3 ALL DEPENDS ${fmu3})
 endfunction()
 
 # A test model of the framework itself (tests/test_fmu_framework.py), kept apart from the machine's FMUs.

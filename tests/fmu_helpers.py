@@ -13,6 +13,7 @@ import tempfile
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
@@ -163,3 +164,14 @@ def fails(call, *args) -> int:
     with pytest.raises(FMICallException) as raised:
         call(*args)
     return raised.value.status
+
+
+def moving_plan(table: Path, stop_time: float) -> None:
+    """The Trajectory's default table (the machine at rest) replaced by one in which every column
+    moves, a row every 10 ms up to past stop_time."""
+    lines = table.read_text().splitlines()
+    header, rest = lines[0], np.array([float(x) for x in lines[1].split(",")])
+    times = np.arange(0.0, stop_time + 0.05, 0.01)
+    columns = rest[1:] + 0.01 * np.arange(1, len(rest)) * np.sin(2 * np.pi * 3.0 * times[:, None])
+    rows = [",".join(repr(float(x)) for x in (t, *row)) for t, row in zip(times, columns)]
+    table.write_text("\n".join([header, *rows]) + "\n")

@@ -20,6 +20,7 @@ import pytest
 from fmpy import read_model_description
 
 from cosim.project import build_dir
+from fmu_helpers import moving_plan
 
 FMUS = ("Controller", "Trajectory", "Hydraulics", "Mechanics")
 SYSTEM_DLLS = {"KERNEL32.dll", "msvcrt.dll"}
@@ -43,22 +44,11 @@ def unpacked(tmp_path_factory) -> dict[str, Path]:
         with zipfile.ZipFile(fmu) as archive:
             archive.extractall(directory)
         if name == "Trajectory":
-            moving_plan(directory / "resources" / "plan.csv")
+            moving_plan(directory / "resources" / "plan.csv", STEPS * STEP)
         dll = directory / "binaries" / "win64" / f"{name}.dll"
         assert dll.is_file(), f"{fmu} has no binaries/win64/{name}.dll: install gcc-mingw-w64-x86-64 (make does)"
         directories[name] = directory
     return directories
-
-
-def moving_plan(table: Path) -> None:
-    """The Trajectory's default table (the machine at rest) replaced by one in which every column
-    moves, row every 10 ms."""
-    lines = table.read_text().splitlines()
-    header, rest = lines[0], np.array([float(x) for x in lines[1].split(",")])
-    times = np.arange(0.0, STEPS * STEP + 0.05, 0.01)
-    columns = rest[1:] + 0.01 * np.arange(1, len(rest)) * np.sin(2 * np.pi * 3.0 * times[:, None])
-    rows = [",".join(repr(float(x)) for x in (t, *row)) for t, row in zip(times, columns)]
-    table.write_text("\n".join([header, *rows]) + "\n")
 
 
 @pytest.fixture(scope="module")

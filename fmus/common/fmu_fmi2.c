@@ -46,6 +46,7 @@
 #include "fmi2Functions.h"
 #include "fmu_categories.h"
 #include "fmu_guid.h"
+#include "fmu_instance_info.h"
 #include "fmu_model.h"
 
 #if defined(__MINGW32__)
@@ -2189,5 +2190,26 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
         const double nominal = fi->model->variables[fi->state_vr[i]].nominal;
         x_nominal[i] = nominal > 0.0 ? nominal : 1.0; /* finite: fmu_describe refuses others */
     }
+    return fmi2OK;
+}
+
+/* For the FMI 3.0 layer (fmu_instance_info.h). */
+fmi2Status fmu_instance_time(fmi2Component c, double *time)
+{
+    const fmu_instance *fi = (const fmu_instance *)c;
+    if (fi == NULL || time == NULL) {
+        return fmi2Error;
+    }
+    *time = fi->frame.time;
+    return fmi2OK;
+}
+
+fmi2Status fmu_instance_state_count(fmi2Component c, size_t *count)
+{
+    const fmu_instance *fi = (const fmu_instance *)c;
+    if (fi == NULL || count == NULL) {
+        return fmi2Error;
+    }
+    *count = fi->state_count;
     return fmi2OK;
 }

@@ -145,8 +145,10 @@ extern "C" {
 
 /*
 Export FMI2 API functions on Windows and under GCC. 
-This definition has been changed to always export the symbols.
+This definition has been changed to always export the symbols, unless FMI2_Export is defined
+before (empty in an FMI 3.0 binary, which keeps its fmi2 functions inside: fmus/common/fmu_fmi3.c).
 */
+#if !defined(FMI2_Export)
 #if defined _WIN32 || defined __CYGWIN__
     /* Note: both gcc & MSVC on Windows support this syntax. */
     #define FMI2_Export __declspec(dllexport)
@@ -156,6 +158,7 @@ This definition has been changed to always export the symbols.
     #else
     #define FMI2_Export
     #endif
+#endif
 #endif
 
 
