@@ -38,6 +38,9 @@ def _main(argv: list[str] | None) -> int:
     run.add_argument("--reference", action="store_true",
                      help="also run the monolithic reference (CVODE on the Model Exchange FMUs) and report the "
                           "co-simulation's coupling error against it")
+    run.add_argument("--fmi", type=int, choices=(2, 3), default=2,
+                     help="the FMI version of the FMUs to run (3: build/fmus/fmi3/, which couple with held or "
+                          "extrapolated inputs only: FMI 3.0 has no input derivatives)")
     export = commands.add_parser("export", help="the scenario's coupled system as an SSP 1.0 archive (.ssp)")
     export.add_argument("scenario", type=Path, help="scenario file (TOML)")
     export.add_argument("--out", type=Path, help="the archive (default results/<scenario name>.ssp)")
@@ -59,7 +62,7 @@ def _main(argv: list[str] | None) -> int:
         if args.command == "validate":
             return _validate()
         if args.command == "run":
-            return _run(args.scenario, args.out, args.assignments, args.reference)
+            return _run(args.scenario, args.out, args.assignments, args.reference, args.fmi)
         if args.command == "export":
             return _export(args.scenario, args.out, args.assignments)
         if args.command == "sweep":
@@ -121,10 +124,10 @@ def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
     print(f"  wrote {target}/plan.csv, plan.json, figures/")
 
 
-def _run(scenario_file: Path, out: Path | None, assignments: list[str], reference: bool) -> int:
+def _run(scenario_file: Path, out: Path | None, assignments: list[str], reference: bool, fmi: int = 2) -> int:
     from .run import run_scenario
 
-    target, report = run_scenario(scenario_file, out, assignments, ROOT, reference=reference)
+    target, report = run_scenario(scenario_file, out, assignments, ROOT, reference=reference, fmi=fmi)
     error = report["tip_error_mm"]
     print(f"{report['name']}: {report['wall_time_s']:.2f} s wall time, {report['real_time_factor']:.1f} x real time")
     print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}   "

@@ -40,9 +40,10 @@ from numpy.typing import NDArray
 
 from .coupling import StepLoop
 from .fmi2 import InstantiationError, Model, Slave
+from .fmi3 import Slave3
 from .planning import Plan
 from .results import interrupts_held
-from .system import Component, System
+from .system import INTEGER_TYPES, REAL_TYPES, Component, System
 from .trajectory import PLAN_FILE, write_plan
 
 STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -92,7 +93,7 @@ def _checked(key: str, instance: str, name: str, variable, value: float) -> floa
     value = float(value)
     if not math.isfinite(value):
         raise _refused(key, f"{value} is not finite")
-    if variable.type == "Integer" and value != int(value):
+    if variable.type in INTEGER_TYPES and value != int(value):
         raise _refused(key, f"{value:g}: {instance}.{name} is an Integer")
     low = float(variable.min) if variable.min is not None else -math.inf
     high = float(variable.max) if variable.max is not None else math.inf
@@ -147,7 +148,7 @@ class Instance:
         self.description = component.description
         self.variables = component.variables
         self.model = component.description.modelName
-        self._real_names = {v.valueReference: n for n, v in component.variables.items() if v.type == "Real"}
+        self._real_names = {v.valueReference: n for n, v in component.variables.items() if v.type in REAL_TYPES}
         self.unpacked = unpacked
         self.log: collections.deque[str] = collections.deque(maxlen=50)
         interface = component.description.modelExchange if model_exchange else component.description.coSimulation
@@ -155,9 +156,15 @@ class Instance:
             raise CoSimulationError(self.name, "fmi2Instantiate", 0.0, 3,
                                     [f"{component.source} has no {'Model Exchange' if model_exchange else 'Co-Simulation'}"
                                      " interface"])
+        fmi3 = component.description.fmiVersion.startswith("3")
+        if fmi3 and model_exchange:
+            raise CoSimulationError(self.name, "fmi3InstantiateModelExchange", 0.0, 3,
+                                    [f"{component.source} is an FMI 3.0 FMU: the monolithic reference runs "
+                                     "FMI 2.0 FMUs only"])
         try:
-            self.slave = (Model if model_exchange else Slave)(unpacked, interface.modelIdentifier,
-                                                              component.description.guid, self.name, self._logged)
+            binding = Slave3 if fmi3 else Model if model_exchange else Slave
+            self.slave = binding(unpacked, interface.modelIdentifier, component.description.guid, self.name,
+                                 self._logged)
         except InstantiationError:
             raise CoSimulationError(self.name, "fmi2Instantiate", 0.0, 3, list(self.log)) from None
         except OSError as error:  # the binary is missing or cannot be loaded
@@ -198,7 +205,7 @@ class Instance:
 
     def set_named(self, values: dict[str, float], time_s: float) -> None:
         """Parameters or inputs by name, Integer ones as integers."""
-        integer = {n: v for n, v in values.items() if self.variables[n].type == "Integer"}
+        integer = {n: v for n, v in values.items() if self.variables[n].type in INTEGER_TYPES}
         real = {n: v for n, v in values.items() if n not in integer}
         if real:
             self.set(self.references(list(real)), (ctypes.c_double * len(real))(*real.values()), time_s)
@@ -438,6 +445,10 @@ class CoSimulation:
                     continue
                 source = link.source.description.coSimulation
                 target = link.target.description.coSimulation
+                if link.target.description.fmiVersion.startswith("3"):
+                    raise ParameterError(f"interpolation = \"derivatives\": {link.target.name} is an FMI 3.0 FMU, "
+                                         "and FMI 3.0 has no input derivatives: set [run] interpolation = \"none\" "
+                                         "(held inputs) or extrapolation = \"linear\" in the scenario")
                 if not target.canInterpolateInputs:
                     raise ParameterError(f"interpolation = \"derivatives\": {link.target.name} cannot interpolate "
                                          "its inputs (canInterpolateInputs=\"false\")")

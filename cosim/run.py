@@ -20,7 +20,7 @@ from .reference import coupling_error, pressure_difference, tip_distance
 from .results import output_directory, write_csv, write_json
 from .scenario import Scenario, load_scenario
 from .schema import InputError
-from .system import System, load_system
+from .system import System, fmi3_sources, load_system
 
 
 def ground_profile(mechanics: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
@@ -173,16 +173,20 @@ def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[st
 
 
 def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], root: Path,
-                 progress: bool = True, reference: bool = False) -> tuple[Path, dict[str, Any]]:
+                 progress: bool = True, reference: bool = False, fmi: int = 2) -> tuple[Path, dict[str, Any]]:
     """The scenario's run into out (default results/<name>/); with reference, its monolithic
     reference too (cosim.monolithic, written as timeseries_reference.csv) and the co-simulation's
     coupling error against it in summary.json and figures/coupling_error.png. The figures are
-    drawn by a cosim.figure_worker, which imports the plotting modules while the FMUs step."""
+    drawn by a cosim.figure_worker, which imports the plotting modules while the FMUs step. fmi 3:
+    the FMUs' FMI 3.0 variants (cosim.system.fmi3_sources)."""
     scenario = load_scenario(scenario_file)
     if reference and scenario.run.algorithm == ALGORITHM:
         raise ValueError(f"{scenario_file}: run.algorithm = \"{ALGORITHM}\" is the reference itself: --reference "
                          "compares a co-simulation against it")
-    system = load_system()
+    if fmi == 3 and (reference or scenario.run.algorithm == ALGORITHM):
+        raise ValueError(f"{scenario_file}: the monolithic reference runs the FMI 2.0 FMUs' Model Exchange "
+                         "interface only: run it without --fmi 3")
+    system = load_system() if fmi == 2 else load_system(sources=fmi3_sources(load_system()))
     parameters = checked_parameters(scenario, system, assignments)
     plan = plan_scenario(scenario)
     target = out or root / "results" / scenario.name

@@ -33,6 +33,10 @@ SCHEMA = Table({
     "ports": TableList(Table({"effort": Text(), "flow": Text()}), min_items=1, required=False),
 })
 
+# A Real (FMI 2.0) is a Float64 in FMI 3.0, an Integer an Int32.
+REAL_TYPES = ("Real", "Float64")
+INTEGER_TYPES = ("Integer", "Int32")
+
 # The ends a connection may have: the run's signals, and parameters propagated at initialization.
 SIGNAL = ("output", "input")
 PROPAGATED = ("calculatedParameter", "parameter")
@@ -49,7 +53,7 @@ class Component:
         return {v.name: v for v in self.description.modelVariables}
 
     def real_outputs(self) -> list[str]:
-        return [v.name for v in self.description.modelVariables if v.causality == "output" and v.type == "Real"]
+        return [v.name for v in self.description.modelVariables if v.causality == "output" and v.type in REAL_TYPES]
 
 
 @dataclass(frozen=True)
@@ -171,7 +175,8 @@ def _system_parameters(reader: _Reader, entries: list[dict]) -> tuple[SystemPara
             if float(found.start) != float(first.start):
                 reader.fail(f"{where}.bindings", f"the consumers' defaults differ: {targets[0][0]}.{targets[0][1]} = "
                                                  f"{first.start}, {component}.{variable} = {found.start}")
-        parameters.append(SystemParameter(name, entry["description"], first.unit, first.type, float(first.start),
+        parameters.append(SystemParameter(name, entry["description"], first.unit,
+                                          "Integer" if first.type in INTEGER_TYPES else "Real", float(first.start),
                                           tuple((c, v) for c, v, _ in targets)))
     return tuple(parameters)
 
@@ -186,7 +191,7 @@ def _connections(reader: _Reader, entries: list[dict]) -> tuple[Connection, ...]
         end_component, end_variable, end = reader.variable(f"{where}.end", entry["end"], ends)
         if start.unit != end.unit:
             reader.fail(where, f"units differ: {start.unit} -> {end.unit}")
-        if start.type != "Real" or end.type != "Real":
+        if start.type not in REAL_TYPES or end.type not in REAL_TYPES:
             reader.fail(where, f"only Real variables are connected, not {start.type} -> {end.type}")
         if (end_component, end_variable) in fed:
             reader.fail(f"{where}.end", f"{entry['end']} is fed by {fed[(end_component, end_variable)]} already")
@@ -214,6 +219,18 @@ def _ports(reader: _Reader, entries: list[dict], connections: tuple[Connection, 
                                            "in opposite directions")
         ports.append(Port(effort, flow))
     return tuple(ports)
+
+
+def fmi3_sources(system: System) -> dict[str, Path]:
+    """Per component, its FMU's FMI 3.0 variant (fmi3/<name>.fmu beside it, as the build makes
+    them), for load_system's sources."""
+    sources = {component.name: component.source.parent / "fmi3" / component.source.name
+               for component in system.components}
+    for name, source in sources.items():
+        if not source.is_file():
+            raise InputError(system.path, "components", f"{name}: {source} is missing: build the FMUs first "
+                                                        "(`make build` or `excavator build`)")
+    return sources
 
 
 def load_system(path: Path = SYSTEM_FILE, sources: Mapping[str, Path] | None = None) -> System:

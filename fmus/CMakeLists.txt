@@ -42,6 +42,12 @@ add_library(excavator_coupling SHARED common/coupling.c)
 target_include_directories(excavator_coupling PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2)
 set_target_properties(excavator_coupling PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
+# FMI 3.0 Co-Simulation instances through the step loop's FMI 2.0 calls, for cosim.fmi3 (ctypes).
+add_library(excavator_fmi3_adapter SHARED common/fmi3_adapter.c)
+target_include_directories(excavator_fmi3_adapter PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2
+                           ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi3)
+set_target_properties(excavator_fmi3_adapter PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+
 # The monolithic reference's right-hand side, for cosim.monolithic (ctypes).
 add_library(excavator_monolithic SHARED common/monolithic.c)
 target_include_directories(excavator_monolithic PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/common/fmi2)

@@ -2,10 +2,13 @@
 FMI 3.0 layer (fmus/common/fmu_fmi3.c) over the FMI 2.0 framework, described from the same
 variable tables. FMPy validates them and simulates both interfaces of each, with moving inputs, to
 the same numbers as the FMI 2.0 FMU, bit for bit (the same code computes them); the binary exports
-every FMI 3.0 function and nothing else; what the models do not have is refused with a reason."""
+every FMI 3.0 function and nothing else; what the models do not have is refused with a reason. The
+master runs them (`excavator run --fmi 3`) to the FMI 2.0 result."""
 from __future__ import annotations
 
+import dataclasses
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -16,7 +19,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
+from cosim.planning import plan_scenario
 from cosim.project import ROOT, build_dir
+from cosim.run import simulate
+from cosim.scenario import load_scenario
+from cosim.system import fmi3_sources, load_system
 from fmu_helpers import moving_plan
 
 FMUS = ("Controller", "Trajectory", "Hydraulics", "Mechanics")
@@ -137,3 +144,36 @@ def test_int32_parameters_are_set_and_read_through_fmi3(unpacked):
     slave.enterInitializationMode(startTime=0.0)
     assert slave.getInt32([references["arm.count"], references["boom.count"]]) == [2, 1]
     slave.freeInstance()
+
+
+@pytest.fixture(scope="module")
+def held_leveling():
+    """The leveling with held inputs: FMI 3.0 has no input derivatives to ramp them with."""
+    scenario = load_scenario(ROOT / "scenarios" / "leveling.toml")
+    scenario = dataclasses.replace(scenario, run=dataclasses.replace(scenario.run, interpolation="none"))
+    return scenario, plan_scenario(scenario)
+
+
+def test_the_master_runs_the_fmi3_fmus_to_the_fmi2_result(held_leveling):
+    """The whole leveling through the master (its C step loop calling the FMI 3.0 FMUs through
+    fmus/common/fmi3_adapter.c): the FMI 2.0 run's records to the bit (the target: 1e-9)."""
+    scenario, plan = held_leveling
+    fmi2_system = load_system()
+    fmi3_system = load_system(sources=fmi3_sources(fmi2_system))
+    assert {c.description.fmiVersion for c in fmi3_system.components} == {"3.0"}
+    fmi2 = simulate(scenario, plan, fmi2_system, dict(scenario.parameters))
+    fmi3_result = simulate(scenario, plan, fmi3_system, dict(scenario.parameters))
+    assert fmi2.columns.keys() == fmi3_result.columns.keys()
+    for name, values in fmi2.columns.items():
+        np.testing.assert_array_equal(fmi3_result.columns[name], values, err_msg=name)
+    tip = fmi2.columns["mechanics.tip.x"]
+    assert np.ptp(tip) > 0.5  # the machine moves: metres of tip travel compared
+
+
+def test_excavator_run_fmi3_refuses_ramped_inputs_with_the_way_out(tmp_path):
+    done = subprocess.run([sys.executable, "-m", "cosim.cli", "run", str(ROOT / "scenarios" / "leveling.toml"),
+                           "--fmi", "3", "--out", str(tmp_path / "run")], capture_output=True, text=True, timeout=300,
+                          cwd=ROOT)
+    assert done.returncode != 0
+    assert "FMI 3.0 has no input derivatives" in done.stderr and 'interpolation = "none"' in done.stderr
+    assert not (tmp_path / "run").exists()
