@@ -153,7 +153,8 @@ function(add_fmu)
         endforeach()
         list(REMOVE_DUPLICATES includes)
         set_property(GLOBAL APPEND PROPERTY WIN64_FMU_LIST
-                     "win64_fmu(${FMU_NAME} SOURCES ${compiled} INCLUDES ${includes})")
+                     "win64_fmu(${FMU_NAME} SOURCES ${compiled} INCLUDES ${includes})"
+                     "win64_fmu(${FMU_NAME} FMI3 SOURCES ${compiled} ${FMU_COMMON_DIR}/fmu_fmi3.c INCLUDES ${includes} ${FMU_COMMON_DIR}/fmi3)")
         set_property(GLOBAL APPEND PROPERTY WIN64_FMU_NAMES ${FMU_NAME})
         set(win64_dll ${WIN64_BINARY_DIR}/dll/${FMU_NAME}.dll)
         set(win64_commands COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/win64
@@ -195,6 +196,13 @@ function(add_fmu)
                                                       LIBRARY_OUTPUT_DIRECTORY ${work}/lib_fmi3)
     set(fmu3 ${FMU_OUTPUT_DIRECTORY}/fmi3/${FMU_NAME}.fmu)
     set(stage3 ${work}/stage_fmi3)
+    set(win64_commands3 "")
+    set(win64_dll3 "")
+    if(FMU_WIN64)
+        set(win64_dll3 ${WIN64_BINARY_DIR}/dll_fmi3/${FMU_NAME}.dll)
+        set(win64_commands3 COMMAND ${CMAKE_COMMAND} -E make_directory ${stage3}/binaries/x86_64-windows
+                            COMMAND ${CMAKE_COMMAND} -E copy ${win64_dll3} ${stage3}/binaries/x86_64-windows/${FMU_NAME}.dll)
+    endif()
     add_custom_command(
         OUTPUT ${fmu3}
         COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage3}
@@ -202,13 +210,17 @@ function(add_fmu)
                 ${FMU_OUTPUT_DIRECTORY}/fmi3
         COMMAND ${CMAKE_COMMAND} -E copy ${work}/fmi3/modelDescription.xml ${stage3}/
         COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}_fmi3> ${stage3}/binaries/x86_64-linux/${FMU_NAME}.so
+        ${win64_commands3}
         COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage3}/documentation/
         COMMAND ${CMAKE_COMMAND} -DSTAGE=${stage3} -DRESOURCES=${work}/resources -DFMU=${fmu3}
                 -P ${FMU_COMMON_DIR}/fmu_package.cmake
         DEPENDS ${FMU_NAME}_fmi3 ${work}/fmi3/modelDescription.xml ${work}/index.html
-                ${FMU_COMMON_DIR}/fmu_package.cmake
+                ${FMU_COMMON_DIR}/fmu_package.cmake ${win64_dll3}
         COMMENT "Packaging ${fmu3}")
     add_custom_target(${FMU_NAME}_fmu3 ALL DEPENDS ${fmu3})
+    if(FMU_WIN64)
+        add_dependencies(${FMU_NAME}_fmu3 win64_binaries)
+    endif()
 endfunction()
 
 # A test model of the framework itself (tests/test_fmu_framework.py), kept apart from the machine's FMUs.
@@ -236,7 +248,7 @@ if(FMU_WIN64)
     set(win64_outputs ${WIN64_BINARY_DIR}/bin/fmu_sequence_host.exe)
     set(win64_describe "")
     foreach(name ${win64_names})
-        list(APPEND win64_outputs ${WIN64_BINARY_DIR}/dll/${name}.dll)
+        list(APPEND win64_outputs ${WIN64_BINARY_DIR}/dll/${name}.dll ${WIN64_BINARY_DIR}/dll_fmi3/${name}.dll)
         list(APPEND win64_describe ${name}_description)
     endforeach()
     ExternalProject_Add(win64_binaries
@@ -244,7 +256,7 @@ if(FMU_WIN64)
         BINARY_DIR ${WIN64_BINARY_DIR}
         CMAKE_ARGS -DCMAKE_TOOLCHAIN_FILE=${CMAKE_CURRENT_SOURCE_DIR}/cmake/mingw-w64-x86_64.cmake
                    -DCMAKE_BUILD_TYPE=${CMAKE_BUILD_TYPE} -DFMU_LIST=${CMAKE_BINARY_DIR}/win64_fmus.cmake
-                   -DFMI2_HEADERS=${FMU_COMMON_DIR}/fmi2
+                   -DFMI2_HEADERS=${FMU_COMMON_DIR}/fmi2 -DFMI3_HEADERS=${FMU_COMMON_DIR}/fmi3
                    -DTEST_HOST=${CMAKE_CURRENT_SOURCE_DIR}/../tests/fmu_sequence_host.c
         BUILD_ALWAYS ON
         INSTALL_COMMAND ""
@@ -254,6 +266,6 @@ endif()
 
 # The same test host for linux64, beside the win64 one (tests/test_win64.py).
 add_executable(fmu_sequence_host ${CMAKE_CURRENT_SOURCE_DIR}/../tests/fmu_sequence_host.c)
-target_include_directories(fmu_sequence_host PRIVATE ${FMU_COMMON_DIR}/fmi2)
+target_include_directories(fmu_sequence_host PRIVATE ${FMU_COMMON_DIR}/fmi2 ${FMU_COMMON_DIR}/fmi3)
 target_link_libraries(fmu_sequence_host PRIVATE ${CMAKE_DL_LIBS})
 set_target_properties(fmu_sequence_host PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)

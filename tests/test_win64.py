@@ -1,9 +1,10 @@
-"""The win64 binaries inside every FMU (cross-built with mingw-w64: fmus/win64): Windows' ABI and
-C library, checked under wine. The DLL needs system DLLs only and exports the FMI functions alone,
+"""The win64 binaries inside every FMU, FMI 2.0 and FMI 3.0 (cross-built with mingw-w64:
+fmus/win64): Windows' ABI and C library, checked under wine. The DLL needs system DLLs only and exports the FMI functions alone,
 the same as the linux64 binary; and one fixed script of FMI calls (instantiate, every parameter,
 initialization, 300 steps with moving inputs, an FMU state saved, serialized, deserialized and
 restored) gives the same outputs on both, read by one test host built for each platform
-(tests/fmu_sequence_host.c). Agreement within 1e-9 relative: the two C libraries may round
+(tests/fmu_sequence_host.c), and the FMI 3.0 FMU's binaries the FMI 2.0 outputs (the same model
+code under the FMI 3.0 layer: to the bit on one platform). Agreement within 1e-9 relative: the two C libraries may round
 transcendental functions differently in the last bit, and 300 steps may grow that a little."""
 from __future__ import annotations
 
@@ -24,6 +25,8 @@ from fmu_helpers import moving_plan
 
 FMUS = ("Controller", "Trajectory", "Hydraulics", "Mechanics")
 SYSTEM_DLLS = {"KERNEL32.dll", "msvcrt.dll"}
+# per FMI version: the FMU's folder in build/fmus, its binaries' platform folders (linux, windows)
+VERSIONS = {2: ("", "linux64", "win64"), 3: ("fmi3", "x86_64-linux", "x86_64-windows")}
 STEP = 1e-3  # s
 STEPS = 300
 SAVED_AT, SERIALIZED_AT, RESTORED_AFTER = 100, 150, 200  # steps
@@ -36,18 +39,20 @@ OBJDUMP = "x86_64-w64-mingw32-objdump"
 
 
 @pytest.fixture(scope="module")
-def unpacked(tmp_path_factory) -> dict[str, Path]:
+def unpacked(tmp_path_factory) -> dict[tuple[str, int], Path]:
+    """Each FMU of each FMI version, unpacked; the Trajectories play a moving plan."""
     directories = {}
     for name in FMUS:
-        fmu = build_dir() / "fmus" / f"{name}.fmu"
-        directory = tmp_path_factory.mktemp(name)
-        with zipfile.ZipFile(fmu) as archive:
-            archive.extractall(directory)
-        if name == "Trajectory":
-            moving_plan(directory / "resources" / "plan.csv", STEPS * STEP)
-        dll = directory / "binaries" / "win64" / f"{name}.dll"
-        assert dll.is_file(), f"{fmu} has no binaries/win64/{name}.dll: install gcc-mingw-w64-x86-64 (make does)"
-        directories[name] = directory
+        for version, (folder, _, windows) in VERSIONS.items():
+            fmu = build_dir() / "fmus" / folder / f"{name}.fmu"
+            directory = tmp_path_factory.mktemp(f"{name}{version}")
+            with zipfile.ZipFile(fmu) as archive:
+                archive.extractall(directory)
+            if name == "Trajectory":
+                moving_plan(directory / "resources" / "plan.csv", STEPS * STEP)
+            dll = directory / "binaries" / windows / f"{name}.dll"
+            assert dll.is_file(), f"{fmu} has no binaries/{windows}/{name}.dll: install gcc-mingw-w64-x86-64 (make does)"
+            directories[name, version] = directory
     return directories
 
 
@@ -92,16 +97,22 @@ def inputs_at(variables, t: float) -> list[tuple[int, float]]:
 def script(directory: Path, windows: bool) -> str:
     """The calls: every Real parameter at its start value, initialization, 300 steps with inputs and
     all Real outputs read after each; at step 100 the state is saved, at 150 serialized and read
-    back, after 200 restored, and steps 100-299 run again."""
+    back, after 200 restored, and steps 100-299 run again. An FMI 3.0 FMU gets its resource folder
+    as a path, an FMI 2.0 one as a file: URI."""
     description = read_model_description(str(directory / "modelDescription.xml"))
     variables = description.modelVariables
     resources = directory / "resources"
-    uri = ("file:///" + windows_path(resources).replace("\\", "/")) if windows else resources.as_uri()
-    lines = [f"instantiate {description.coSimulation.modelIdentifier} {description.guid} {uri}"]
+    if description.fmiVersion.startswith("3"):
+        where = windows_path(resources) + "\\" if windows else f"{resources}/"
+        lines = [f"instantiate3 {description.coSimulation.modelIdentifier} {description.guid} {where}"]
+    else:
+        uri = ("file:///" + windows_path(resources).replace("\\", "/")) if windows else resources.as_uri()
+        lines = [f"instantiate {description.coSimulation.modelIdentifier} {description.guid} {uri}"]
+    real = ("Real", "Float64")
     lines += [f"set {v.valueReference} {float(v.start)!r}" for v in variables
-              if v.causality == "parameter" and v.type == "Real" and v.start is not None]
-    inputs = [v for v in variables if v.causality == "input" and v.type == "Real"]
-    outputs = " ".join(str(v.valueReference) for v in variables if v.causality == "output" and v.type == "Real")
+              if v.causality == "parameter" and v.type in real and v.start is not None]
+    inputs = [v for v in variables if v.causality == "input" and v.type in real]
+    outputs = " ".join(str(v.valueReference) for v in variables if v.causality == "output" and v.type in real)
     lines.append(f"init 0 {STEPS * STEP!r}")
     for position, k in enumerate(ORDER):
         t = k * STEP
@@ -136,36 +147,53 @@ def exported(dll: Path) -> tuple[set[str], set[str]]:
     return imports, exports
 
 
+@pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("name", FMUS)
-def test_the_dll_needs_system_dlls_only_and_exports_what_the_so_does(unpacked, name):
-    imports, exports = exported(unpacked[name] / "binaries" / "win64" / f"{name}.dll")
+def test_the_dll_needs_system_dlls_only_and_exports_what_the_so_does(unpacked, name, version):
+    _, linux, windows = VERSIONS[version]
+    directory = unpacked[name, version]
+    imports, exports = exported(directory / "binaries" / windows / f"{name}.dll")
     assert imports <= SYSTEM_DLLS, imports
-    symbols = subprocess.run(["nm", "-D", "--defined-only", str(unpacked[name] / "binaries" / "linux64" / f"{name}.so")],
+    symbols = subprocess.run(["nm", "-D", "--defined-only", str(directory / "binaries" / linux / f"{name}.so")],
                              capture_output=True, text=True, check=True).stdout
-    linux = {line.split()[-1] for line in symbols.splitlines() if line.split()[1] in "TtWiD"}
-    assert all(e.startswith("fmi2") for e in exports), sorted(e for e in exports if not e.startswith("fmi2"))
-    assert exports == {s for s in linux if s.startswith("fmi2")} and len(exports) == 44
+    linux_exports = {line.split()[-1] for line in symbols.splitlines() if line.split()[1] in "TtWiD"}
+    prefix = f"fmi{version}"
+    assert all(e.startswith(prefix) for e in exports), sorted(e for e in exports if not e.startswith(prefix))
+    assert exports == {s for s in linux_exports if s.startswith(prefix)} == linux_exports
+    assert len(exports) == (44 if version == 2 else 75)
 
 
-@pytest.mark.parametrize("name", FMUS)
-def test_win64_under_wine_gives_the_linux64_outputs(unpacked, wine_environment, name, tmp_path):
-    directory = unpacked[name]
-    native_script, windows_script = tmp_path / "linux64.txt", tmp_path / "win64.txt"
+def run_both(directory: Path, name: str, version: int, wine_environment, tmp_path: Path) -> tuple[list, list]:
+    """The script's output from the linux binary and, under wine, from the windows one."""
+    _, linux, windows = VERSIONS[version]
+    native_script, windows_script = tmp_path / f"{linux}.txt", tmp_path / f"{windows}.txt"
     native_script.write_text(script(directory, windows=False))
     windows_script.write_text(script(directory, windows=True))
     native = run_host([str(build_dir() / "bin" / "fmu_sequence_host"),
-                       str(directory / "binaries" / "linux64" / f"{name}.so")], native_script)
-    windows = run_host([WINE, str(build_dir() / "win64" / "bin" / "fmu_sequence_host.exe"),
-                        windows_path(directory / "binaries" / "win64" / f"{name}.dll")],
+                       str(directory / "binaries" / linux / f"{name}.so")], native_script)
+    on_wine = run_host([WINE, str(build_dir() / "win64" / "bin" / "fmu_sequence_host.exe"),
+                        windows_path(directory / "binaries" / windows / f"{name}.dll")],
                        windows_script, wine_environment)
-    assert [line for line in windows if line.startswith("status")] == \
-        [line for line in native if line.startswith("status")]
-    linux_values, windows_values = numbers(native), numbers(windows)
-    assert linux_values.shape == windows_values.shape and len(linux_values) == len(ORDER)
-    scale = np.maximum(np.abs(linux_values).max(axis=0), 1e-300)
-    assert np.abs(windows_values - linux_values).max(axis=0) / scale == pytest.approx(0.0, abs=1e-9)
-    # the restored state repeats the first pass, on both platforms, to the bit
-    first, again = slice(SAVED_AT, RESTORED_AFTER + 1), slice(RESTORED_AFTER + 1, 2 * RESTORED_AFTER + 2 - SAVED_AT)
-    for values in (linux_values, windows_values):
-        np.testing.assert_array_equal(values[again], values[first])
-    assert np.ptp(linux_values, axis=0).max() > 0  # the outputs move: the comparison compares something
+    return native, on_wine
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_win64_under_wine_gives_the_linux64_outputs_and_fmi3_those_of_fmi2(unpacked, wine_environment, name,
+                                                                           tmp_path):
+    outputs = {version: run_both(unpacked[name, version], name, version, wine_environment, tmp_path)
+               for version in VERSIONS}
+    for native, windows in outputs.values():
+        assert [line for line in windows if line.startswith("status")] == \
+            [line for line in native if line.startswith("status")]
+        linux_values, windows_values = numbers(native), numbers(windows)
+        assert linux_values.shape == windows_values.shape and len(linux_values) == len(ORDER)
+        scale = np.maximum(np.abs(linux_values).max(axis=0), 1e-300)
+        assert np.abs(windows_values - linux_values).max(axis=0) / scale == pytest.approx(0.0, abs=1e-9)
+        # the restored state repeats the first pass, on both platforms, to the bit
+        first = slice(SAVED_AT, RESTORED_AFTER + 1)
+        again = slice(RESTORED_AFTER + 1, 2 * RESTORED_AFTER + 2 - SAVED_AT)
+        for values in (linux_values, windows_values):
+            np.testing.assert_array_equal(values[again], values[first])
+        assert np.ptp(linux_values, axis=0).max() > 0  # the outputs move: the comparison compares something
+    # one model, two FMI versions: the same numbers on each platform
+    assert outputs[3][0] == outputs[2][0] and outputs[3][1] == outputs[2][1]

@@ -13,21 +13,32 @@ add_compile_options(-Wall -Wextra -Werror -pedantic)
 add_compile_definitions(__USE_MINGW_ANSI_STDIO=1)
 set(CMAKE_C_VISIBILITY_PRESET hidden)
 
-# win64_fmu(<NAME> SOURCES <.c files> INCLUDES <directories>): binaries/win64/<NAME>.dll, in dll/.
-# Only fmi2* are exported (FMI2_Export is dllexport); libgcc linked in, so that the DLL needs
-# nothing beyond KERNEL32 and msvcrt; stripped.
+# win64_fmu(<NAME> [FMI3] SOURCES <.c files> INCLUDES <directories>): binaries/win64/<NAME>.dll in
+# dll/, or with FMI3 the FMI 3.0 variant's binaries/x86_64-windows/<NAME>.dll in dll_fmi3/ (its
+# fmi2* stay inside: FMI2_Export empty, as in the linux build). Only fmi2* (fmi3*) are exported
+# (FMI2_Export / FMI3_Export are dllexport); libgcc linked in, so that the DLL needs nothing beyond
+# KERNEL32 and msvcrt; stripped.
 function(win64_fmu name)
-    cmake_parse_arguments(FMU "" "" "SOURCES;INCLUDES" ${ARGN})
-    add_library(${name} SHARED ${FMU_SOURCES})
-    target_include_directories(${name} PRIVATE ${FMU_INCLUDES})
-    target_link_options(${name} PRIVATE -static-libgcc -Wl,--no-undefined -s)
-    set_target_properties(${name} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
-                                             RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/dll
-                                             ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
+    cmake_parse_arguments(FMU "FMI3" "" "SOURCES;INCLUDES" ${ARGN})
+    set(target ${name})
+    set(directory dll)
+    if(FMU_FMI3)
+        set(target ${name}_fmi3)
+        set(directory dll_fmi3)
+    endif()
+    add_library(${target} SHARED ${FMU_SOURCES})
+    target_include_directories(${target} PRIVATE ${FMU_INCLUDES})
+    if(FMU_FMI3)
+        target_compile_definitions(${target} PRIVATE "FMI2_Export=")
+    endif()
+    target_link_options(${target} PRIVATE -static-libgcc -Wl,--no-undefined -s)
+    set_target_properties(${target} PROPERTIES PREFIX "" OUTPUT_NAME ${name}
+                                               RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/${directory}
+                                               ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib_${directory})
 endfunction()
 include(${FMU_LIST})
 
 add_executable(fmu_sequence_host ${TEST_HOST})
-target_include_directories(fmu_sequence_host PRIVATE ${FMI2_HEADERS})
+target_include_directories(fmu_sequence_host PRIVATE ${FMI2_HEADERS} ${FMI3_HEADERS})
 target_link_options(fmu_sequence_host PRIVATE -static-libgcc)
 set_target_properties(fmu_sequence_host PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
