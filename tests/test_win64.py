@@ -63,11 +63,11 @@ def wine_environment() -> dict[str, str]:
     assert Path(WINE).is_file() or shutil.which(WINE), "wine64 is missing: install wine64 (make does)"
     prefix = build_dir() / "wine-prefix"
     environment = dict(os.environ, WINEPREFIX=str(prefix), WINEDEBUG="-all", WINEDLLOVERRIDES="mscoree,mshtml=")
+    wineserver = shutil.which("wineserver") or str(Path(WINE).with_name("wineserver"))
     with open(build_dir() / "wine-prefix.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if not (prefix / "system.reg").is_file():
             subprocess.run([WINE, "wineboot", "--init"], env=environment, capture_output=True, timeout=300)
-            wineserver = shutil.which("wineserver") or str(Path(WINE).with_name("wineserver"))
             subprocess.run([wineserver, "--wait"], env=environment, capture_output=True, timeout=300)
     return environment
 
@@ -128,9 +128,15 @@ def script(directory: Path, windows: bool) -> str:
 
 
 def run_host(command: list[str], script_file: Path, environment=None) -> list[str]:
-    done = subprocess.run(command + [str(script_file)], capture_output=True, text=True, timeout=300, env=environment)
-    assert done.returncode == 0, f"{command[0]} failed ({done.returncode}):\n{done.stdout[-2000:]}\n{done.stderr[-2000:]}"
-    return done.stdout.splitlines()
+    """The host's output lines. Into files, not pipes: the wineserver a wine program starts keeps
+    the program's pipes open for as long as it lingers after it (seconds)."""
+    output, errors = script_file.with_suffix(".out"), script_file.with_suffix(".err")
+    with open(output, "w") as out, open(errors, "w") as err:
+        code = subprocess.run(command + [str(script_file)], stdout=out, stderr=err, stdin=subprocess.DEVNULL,
+                              timeout=300, env=environment).returncode
+    lines = output.read_text()
+    assert code == 0, f"{command[0]} failed ({code}):\n{lines[-2000:]}\n{errors.read_text()[-2000:]}"
+    return lines.splitlines()
 
 
 def numbers(lines: list[str]) -> np.ndarray:
