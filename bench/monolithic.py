@@ -47,13 +47,13 @@ def main() -> None:
         y = ode.enter_continuous_time(float(plan.time[0]))
         ode.segment(float(plan.time[0]), 5e-3)
         n = len(y)
-        rates, jacobian = np.zeros(n), np.zeros((n, n))
+        rates = np.zeros(n)
         in_c = per_call(lambda: ode._rates(ode._address, 0.5, ode._y_address, ode._ydot_address), args.repeats)
         callback = per_call(lambda: ode.rates(0.5, y, rates), args.repeats)
         ode.exact_jacobian = True
-        exact = per_call(lambda: ode.jacobian(0.5, y, rates, jacobian), args.repeats // 20)
+        exact = per_call(lambda: ode.evaluate_jacobian(0.5, y), args.repeats // 20)
         ode.exact_jacobian = False
-        quotients = per_call(lambda: ode.jacobian(0.5, y, rates, jacobian), args.repeats // 20)
+        quotients = per_call(lambda: ode.evaluate_jacobian(0.5, y), args.repeats // 20)
     finally:
         simulation.free()
     cosim = simulate(scenario, plan, system, dict(scenario.parameters))

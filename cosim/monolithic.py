@@ -1,6 +1,7 @@
 """The monolithic reference (`algorithm = "monolithic"` in a scenario's [run]): the coupled
-components' Model Exchange FMUs integrated as one ODE by CVODE (scikits.odes: BDF, Newton, a dense
-Jacobian), every connection among them exact at every evaluation; the sampled components exactly as
+components' Model Exchange FMUs integrated as one ODE by CVODE (scikits.odes: BDF, Newton, the
+Newton systems by GMRES preconditioned with the Newton matrix's own LU), every connection among
+them exact at every evaluation; the sampled components exactly as
 in the co-simulation (cosim.master), their outputs held between samples. Same set-up, same start
 (the FMUs' own, propagated in Initialization Mode), same records: what is left between the two is
 the co-simulation's coupling error.
@@ -14,8 +15,13 @@ there gets one at that instant. FMUs with event indicators (state events) are re
 project's has any, and a reference that located them would need CVODE's root finding here.
 
 The right-hand side and the Jacobian's difference quotients run in C (fmus/common/monolithic.h):
-one ctypes call per evaluation. The solver's counts and the cost of an evaluation are returned in
-RunResult.integrator.
+one ctypes call per evaluation. The Newton systems (I - gamma J) x = r go to GMRES, preconditioned
+by the LU of that very matrix (made in C whenever CVODE would have factorized its dense one), with
+J v from the same J: one iteration solves them, as a dense solve would, and the Jacobian stays in
+C. With CVODE's dense solver scikits.odes copies every Jacobian into CVODE element by element
+through Python indexing, which cost more than the Jacobian itself (the dig cycle: 0.6 of the time
+with the dense solver, bench/monolithic.py). The solver's counts and the cost of an evaluation are
+returned in RunResult.integrator.
 """
 from __future__ import annotations
 
@@ -78,6 +84,12 @@ def _library() -> ctypes.CDLL:
     for function in (library.monolithic_set_point, library.monolithic_rates, library.monolithic_jacobian,
                      library.monolithic_jacobian_exact, library.monolithic_completed_step):
         function.restype = ctypes.c_int
+    library.monolithic_newton_factor.argtypes = [ctypes.c_size_t, pointer, ctypes.c_double, pointer, pointer]
+    library.monolithic_newton_factor.restype = ctypes.c_int
+    library.monolithic_newton_solve.argtypes = [ctypes.c_size_t, pointer, pointer, pointer, pointer]
+    library.monolithic_newton_solve.restype = None
+    library.monolithic_jacobian_times.argtypes = [ctypes.c_size_t, pointer, pointer, pointer]
+    library.monolithic_jacobian_times.restype = None
     return library
 
 
@@ -128,13 +140,15 @@ class Monolithic(CoSimulation):
         # after each step; else it runs to the segment's end in one call
         one_step = self.complete_every_step or any(i.description.modelExchange.needsCompletedIntegratorStep
                                                    for i in coupled)
-        solver = CVODE(system.rates, jacfn=system.jacobian, old_api=False, lmm_type="BDF",
-                     nonlinsolver="newton", linsolver="dense", rtol=rtol, atol=atol, max_steps=100000,
-                     one_step_compute=one_step, err_handler=system.solver_said)
+        solver = CVODE(system.rates, old_api=False, lmm_type="BDF", nonlinsolver="newton", linsolver="spgmr",
+                       precond_type="left", prec_setupfn=system.preconditioner_setup,
+                       prec_solvefn=system.preconditioner_solve, jac_times_vecfn=system.jacobian_times,
+                       rtol=rtol, atol=atol, max_steps=100000, one_step_compute=one_step,
+                       err_handler=system.solver_said)
         solver.set_options(tstop=1.0)
         started = time.perf_counter()
         k = 0
-        restarts = solver_steps = 0
+        restarts = solver_steps = krylov_iterations = 0
         restarted_by_reinit = False
         t = t0
         while True:
@@ -190,7 +204,9 @@ class Monolithic(CoSimulation):
                 if one_step and system.completed_step(tau, y) and tau < 1.0:
                     landed_on_event = True  # an FMU asks for an event here: end the segment
                     break
-            solver_steps += int(solver.get_info()["NumSteps"])  # counted from each restart
+            counts = solver.get_info()  # counted from each restart
+            solver_steps += int(counts["NumSteps"])
+            krylov_iterations += int(counts["NumLinIters"])
             t_reached = t + tau * (t_next - t)
             if landed_on_event:
                 next_event = t_reached
@@ -203,7 +219,8 @@ class Monolithic(CoSimulation):
         times, columns = records.result()
         integrator = {"rhs_evaluations": system.evaluations(), "jacobian_evaluations": system.jacobians,
                       "jacobian": "directional derivatives" if system.exact_jacobian else "difference quotients",
-                      "steps": solver_steps,
+                      "steps": solver_steps, "krylov_iterations": krylov_iterations,
+                      "newton_factorizations": system.factorizations,
                       "restarts": restarts, "states": system.state_count,
                       "rhs_us_per_evaluation": 1e6 * system.rhs_seconds / max(system.rhs_calls, 1),
                       "rtol": rtol}
@@ -227,6 +244,27 @@ class Monolithic(CoSimulation):
                         raise CoSimulationError(link.source.name, "fmi2GetReal", 0.0, 3, [
                             f"{unknown.variable.name} depends on the inputs {', '.join(inputs)}: the monolithic "
                             "reference needs coupled outputs that depend on states alone"])
+
+
+class _SolverArrays:
+    """The two vectors scikits.odes hands one callback, and their data addresses for C: it hands
+    the same two to every call between restarts (held here, their addresses stay valid)."""
+
+    __slots__ = ("first", "second", "addresses", "size")
+
+    def __init__(self, size: int):
+        self.first = self.second = None
+        self.addresses = (0, 0)
+        self.size = size
+
+    def of(self, first: np.ndarray, second: np.ndarray) -> tuple[int, int]:
+        if first is not self.first or second is not self.second:
+            for array in (first, second):
+                if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != (self.size,):
+                    raise TypeError(f"the solver passed a {array.dtype} array of shape {array.shape}: "
+                                    f"{self.size} contiguous float64 values expected")
+            self.first, self.second, self.addresses = first, second, (_data(first), _data(second))
+        return self.addresses
 
 
 class _CoupledODE:
@@ -280,6 +318,8 @@ class _CoupledODE:
         self._set_point, self._rates = library.monolithic_set_point, library.monolithic_rates
         self._jacobian, self._completed = library.monolithic_jacobian, library.monolithic_completed_step
         self._jacobian_exact = library.monolithic_jacobian_exact
+        self._factor, self._solve = library.monolithic_newton_factor, library.monolithic_newton_solve
+        self._times = library.monolithic_jacobian_times
         self.nominals = np.concatenate([self._read(instance, "get_nominals", count)
                                         for instance, count in zip(coupled, counts)])
         self._jacobian_buffer = np.zeros((self.state_count, self.state_count))
@@ -293,7 +333,11 @@ class _CoupledODE:
         self._flags = (ctypes.c_int * 2)()
         self.next_event_time = float("inf")
         self.jacobians = 0
-        self._solver_y = self._solver_ydot = None
+        self._rate_arrays, self._solve_arrays, self._times_arrays = (_SolverArrays(self.state_count) for _ in range(3))
+        self._lu = np.zeros((self.state_count, self.state_count))
+        self._pivots = (ctypes.c_int * self.state_count)()
+        self._lu_address, self._pivots_address = _data(self._lu), ctypes.addressof(self._pivots)
+        self.factorizations = 0
         self.rhs_calls, self.rhs_seconds = 0, 0.0
         self.interrupted = False  # a Ctrl-C came inside a callback
         self.solver_log: collections.deque[str] = collections.deque(maxlen=5)
@@ -307,25 +351,13 @@ class _CoupledODE:
     def rates(self, tau: float, y: np.ndarray, ydot: np.ndarray) -> int:
         try:
             started = time.perf_counter()
-            if y is not self._solver_y or ydot is not self._solver_ydot:
-                self._bind_solver_arrays(y, ydot)
-            status = self._rates(self._address, tau, self._solver_y_address, self._solver_ydot_address)
+            y_address, ydot_address = self._rate_arrays.of(y, ydot)
+            status = self._rates(self._address, tau, y_address, ydot_address)
             self.rhs_calls += 1
             self.rhs_seconds += time.perf_counter() - started
             return self._solver_status(status)
         except KeyboardInterrupt:
             return self._interrupted()
-
-    def _bind_solver_arrays(self, y: np.ndarray, ydot: np.ndarray) -> None:
-        """The C right-hand side reads and writes the solver's own arrays: scikits.odes hands the
-        same two float64 vectors to every call between restarts (holding them keeps their
-        addresses valid)."""
-        for array in (y, ydot):
-            if array.dtype != np.float64 or not array.flags.c_contiguous or array.shape != (self.state_count,):
-                raise TypeError(f"the solver passed a {array.dtype} array of shape {array.shape}: "
-                                f"{self.state_count} contiguous float64 values expected")
-        self._solver_y, self._solver_ydot = y, ydot
-        self._solver_y_address, self._solver_ydot_address = _data(y), _data(ydot)
 
     def solver_said(self, code: int, module: bytes, function: bytes, message: bytes, user_data=None) -> None:
         """CVODE's warnings and errors, kept for an error report instead of printed on stderr."""
@@ -337,24 +369,60 @@ class _CoupledODE:
         self.interrupted = True
         return -1
 
-    def jacobian(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+    def preconditioner_setup(self, tau: float, y: np.ndarray, jacobian_ok: bool, jacobian_current,
+                             gamma: float, user_data=None) -> int:
+        """CVODE's linear-solver set-up: I - gamma J factorized, with J evaluated anew unless CVODE
+        deems the last one good still (jacobian_ok, its rule for a dense Jacobian too)."""
         try:
-            return self._jacobian_into(tau, y, fy, jacobian)
+            if not jacobian_ok or not self.jacobians:
+                status = self.evaluate_jacobian(tau, y)
+                if status:
+                    return self._solver_status(status)
+                jacobian_current.value = True
+            else:
+                jacobian_current.value = False
+            self.factorizations += 1
+            return 1 if self._factor(self.state_count, self._jacobian_address, gamma, self._lu_address,
+                                     self._pivots_address) else 0
         except KeyboardInterrupt:
             return self._interrupted()
 
-    def _jacobian_into(self, tau: float, y: np.ndarray, fy: np.ndarray, jacobian: np.ndarray) -> int:
+    def preconditioner_solve(self, tau: float, y: np.ndarray, r: np.ndarray, z: np.ndarray, gamma: float,
+                             delta: float, left_or_right: int, user_data=None) -> int:
+        try:
+            r_address, z_address = self._solve_arrays.of(r, z)
+            self._solve(self.state_count, self._lu_address, self._pivots_address, r_address, z_address)
+            return 0
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def jacobian_times(self, v: np.ndarray, jv: np.ndarray, tau: float, y: np.ndarray, user_data=None) -> int:
+        """J v with the J of the last set-up: the Newton iteration's matrix, as with a dense solver."""
+        try:
+            v_address, jv_address = self._times_arrays.of(v, jv)
+            self._times(self.state_count, self._jacobian_address, v_address, jv_address)
+            return 0
+        except KeyboardInterrupt:
+            return self._interrupted()
+
+    def evaluate_jacobian(self, tau: float, y: np.ndarray) -> int:
+        """d rates / d y at (tau, y) into jacobian_matrix: from the FMUs' directional derivatives, or
+        by difference quotients of the whole right-hand side. 0 or the failed call's status."""
         self._y[:] = y
         if self.exact_jacobian:
             status = self._jacobian_exact(self._address, tau, self._y_address, self._jacobian_address,
                                           self._work_address)
         else:
-            self._ydot[:] = fy
-            status = self._jacobian(self._address, tau, self._y_address, self._ydot_address,
-                                    self._nominals_address, self._jacobian_address, self._work_address)
+            status = self._rates(self._address, tau, self._y_address, self._ydot_address)
+            if status == 0:
+                status = self._jacobian(self._address, tau, self._y_address, self._ydot_address,
+                                        self._nominals_address, self._jacobian_address, self._work_address)
         self.jacobians += 1
-        jacobian[:, :] = self._jacobian_buffer
-        return self._solver_status(status)
+        return status
+
+    @property
+    def jacobian_matrix(self) -> np.ndarray:
+        return self._jacobian_buffer
 
     def _solver_status(self, status: int) -> int:
         """CVODE's convention: 0 done, > 0 recoverable (it retries with a smaller step), < 0 not.

@@ -146,10 +146,11 @@ def test_the_jacobian_from_directional_derivatives_couples_the_fmus(system, shor
         ode.segment(0.0, 5e-3)
         n, rates = len(y), np.zeros(len(y))
         ode.rates(0.0, y, rates)
-        exact, quotients = np.zeros((n, n)), np.zeros((n, n))
-        ode.jacobian(0.0, y, rates, exact)
+        assert ode.evaluate_jacobian(0.0, y) == 0
+        exact = ode.jacobian_matrix.copy()
         ode.exact_jacobian = False
-        ode.jacobian(0.0, y, rates, quotients)
+        assert ode.evaluate_jacobian(0.0, y) == 0
+        quotients = ode.jacobian_matrix.copy()
     finally:
         simulation.free()
     hydraulic = len(simulation.system.component("hydraulics").description.derivatives)

@@ -3,6 +3,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <string.h>
 
 static int fail(monolithic_system *system, double t, int status, monolithic_function function, size_t stage,
                 size_t link)
@@ -215,4 +216,86 @@ int monolithic_completed_step(monolithic_system *system, double tau, const doubl
         *terminate |= stop == fmi2True;
     }
     return 0;
+}
+
+int monolithic_newton_factor(size_t n, const double *jacobian, double gamma, double *lu, int *pivots)
+{
+    for (size_t i = 0; i < n * n; ++i) {
+        lu[i] = -gamma * jacobian[i];
+    }
+    for (size_t i = 0; i < n; ++i) {
+        lu[i * n + i] += 1.0;
+    }
+    /* Gaussian elimination with partial pivoting (Golub and Van Loan, algorithm 3.4.1), row-major;
+     * a zero multiplier skips its row: the coupled Jacobian is about four fifths zeros */
+    for (size_t k = 0; k < n; ++k) {
+        size_t pivot = k;
+        for (size_t i = k + 1; i < n; ++i) {
+            if (fabs(lu[i * n + k]) > fabs(lu[pivot * n + k])) {
+                pivot = i;
+            }
+        }
+        pivots[k] = (int)pivot;
+        if (lu[pivot * n + k] == 0.0) {
+            return 1;
+        }
+        if (pivot != k) {
+            for (size_t j = 0; j < n; ++j) {
+                const double swap = lu[k * n + j];
+                lu[k * n + j] = lu[pivot * n + j];
+                lu[pivot * n + j] = swap;
+            }
+        }
+        for (size_t i = k + 1; i < n; ++i) {
+            const double multiplier = lu[i * n + k] / lu[k * n + k];
+            if (multiplier == 0.0) {
+                continue;
+            }
+            lu[i * n + k] = multiplier;
+            for (size_t j = k + 1; j < n; ++j) {
+                lu[i * n + j] -= multiplier * lu[k * n + j];
+            }
+        }
+    }
+    return 0;
+}
+
+void monolithic_newton_solve(size_t n, const double *lu, const int *pivots, const double *r, double *z)
+{
+    if (z != r) {
+        memcpy(z, r, n * sizeof *z);
+    }
+    for (size_t k = 0; k < n; ++k) { /* P z, then L^-1 */
+        const size_t pivot = (size_t)pivots[k];
+        if (pivot != k) {
+            const double swap = z[k];
+            z[k] = z[pivot];
+            z[pivot] = swap;
+        }
+    }
+    for (size_t i = 1; i < n; ++i) {
+        double sum = z[i];
+        for (size_t j = 0; j < i; ++j) {
+            sum -= lu[i * n + j] * z[j];
+        }
+        z[i] = sum;
+    }
+    for (size_t i = n; i-- > 0;) { /* U^-1 */
+        double sum = z[i];
+        for (size_t j = i + 1; j < n; ++j) {
+            sum -= lu[i * n + j] * z[j];
+        }
+        z[i] = sum / lu[i * n + i];
+    }
+}
+
+void monolithic_jacobian_times(size_t n, const double *jacobian, const double *v, double *jv)
+{
+    for (size_t i = 0; i < n; ++i) {
+        double sum = 0.0;
+        for (size_t j = 0; j < n; ++j) {
+            sum += jacobian[i * n + j] * v[j];
+        }
+        jv[i] = sum;
+    }
 }

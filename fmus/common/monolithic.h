@@ -112,4 +112,18 @@ MONOLITHIC_API int monolithic_jacobian_exact(monolithic_system *system, double t
 MONOLITHIC_API int monolithic_completed_step(monolithic_system *system, double tau, const double *y, int *enter_event,
                                              int *terminate);
 
+/* For CVODE's preconditioned Krylov solver, through which no matrix passes between Python and the
+ * solver (scikits.odes copies a dense Jacobian into CVODE element by element, through Python
+ * indexing: more than the Jacobian costs here). The Newton matrix M = I - gamma J (J row-major,
+ * n x n) LU-factorized with partial pivoting into lu (L below the diagonal, unit diagonal; U on and
+ * above) and pivots (the row swapped with row k at step k). Returns 0, or 1 for a zero pivot (the
+ * solver retries with a smaller step). */
+MONOLITHIC_API int monolithic_newton_factor(size_t n, const double *jacobian, double gamma, double *lu, int *pivots);
+
+/* z = M^-1 r from monolithic_newton_factor's lu and pivots (z may be r). */
+MONOLITHIC_API void monolithic_newton_solve(size_t n, const double *lu, const int *pivots, const double *r, double *z);
+
+/* jv = J v, J row-major n x n. */
+MONOLITHIC_API void monolithic_jacobian_times(size_t n, const double *jacobian, const double *v, double *jv);
+
 #endif
