@@ -19,9 +19,9 @@ one ctypes call per evaluation. The Newton systems (I - gamma J) x = r go to GMR
 by the LU of that very matrix (made in C whenever CVODE would have factorized its dense one), with
 J v from the same J: one iteration solves them, as a dense solve would, and the Jacobian stays in
 C. With CVODE's dense solver scikits.odes copies every Jacobian into CVODE element by element
-through Python indexing, which cost more than the Jacobian itself (the dig cycle: 0.6 of the time
-with the dense solver, bench/monolithic.py). The solver's counts and the cost of an evaluation are
-returned in RunResult.integrator.
+through Python indexing: about a seventh of the dig cycle's time in a profile (perf), beside the
+dense LU and solves (a third). The solver's counts and the cost of an evaluation are returned in
+RunResult.integrator.
 """
 from __future__ import annotations
 
