@@ -16,11 +16,11 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
-from PIL import Image
 
 from .kinematics import Kinematics
 from .machine import CYLINDERS
 from .planning import Plan
+from .png import write_png
 
 DPI = 120  # the figures' resolution, dots per inch
 JOINT_LABELS = (r"$\theta_1$ swing", r"$\theta_2$ boom", r"$\theta_3$ arm", r"$\theta_4$ bucket")
@@ -82,15 +82,11 @@ def _figure(width: float, height: float, rows: int = 1, cols: int = 1, margins: 
 
 
 def _save(figure: Figure, path: Path) -> Path:
-    """The figure drawn once on its Agg canvas and written as an RGB PNG at zlib level 1: the
-    background is opaque, so the alpha channel carried nothing, and level 1 encodes in half the
-    time of the default 6 for 1 % larger files than before (bench/figures.py)."""
+    """The figure drawn once on its Agg canvas and written as an RGB PNG (cosim.png: the background
+    is opaque, so the alpha channel carried nothing)."""
     canvas = figure.canvas
     canvas.draw()
-    width, height = canvas.get_width_height(physical=True)
-    image = Image.frombuffer("RGBA", (width, height), canvas.buffer_rgba(), "raw", "RGBA", 0, 1).convert("RGB")
-    image.save(path, format="png", compress_level=1, dpi=(DPI, DPI))
-    return path
+    return write_png(path, np.asarray(canvas.buffer_rgba()), DPI)
 
 
 def plan_figures(plan: Plan, kin: Kinematics, directory: Path, title: str) -> list[Path]:

@@ -13,6 +13,7 @@ from cosim import plots
 from cosim.figure_worker import SHARES, FigureWorker
 from cosim.kinematics import default
 from cosim.planning import plan_scenario
+from cosim.png import write_png
 from cosim.project import ROOT
 from cosim.scenario import load_scenario
 
@@ -36,6 +37,20 @@ def test_envelope_keeps_every_columns_extremes_and_ends():
         assert kept[0] == inside[0] and kept[-1] == inside[-1]
     few = np.linspace(0.0, 1.0, 3000)
     assert plots.envelope(few, few ** 2, 800)[0] is few
+
+
+def test_png_holds_the_pixels_and_resolution(tmp_path: Path):
+    """What Pillow reads back from cosim.png's file: the RGB of an RGBA image (every byte value in
+    every channel and row-to-row differences of both signs, which the Up filter wraps modulo
+    256) and its resolution."""
+    rng = np.random.default_rng(3)
+    pixels = rng.integers(0, 256, size=(37, 53, 4), dtype=np.uint8)
+    pixels[5] = 255
+    pixels[6] = 0
+    read = Image.open(write_png(tmp_path / "noise.png", pixels, 120))
+    assert read.mode == "RGB" and read.size == (53, 37)
+    assert np.array_equal(np.asarray(read), pixels[:, :, :3])
+    assert read.info["dpi"] == pytest.approx((120, 120), abs=0.02)
 
 
 @pytest.fixture(scope="module")
