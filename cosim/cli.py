@@ -122,9 +122,12 @@ def _print_plan_summary(name: str, plan, target: Path, seconds: float) -> None:
 
 
 def _run(scenario_file: Path, out: Path | None, assignments: list[str], reference: bool) -> int:
-    from .run import run_scenario
+    from .figure_worker import FigureWorker
 
-    target, report = run_scenario(scenario_file, out, assignments, ROOT, reference=reference)
+    with FigureWorker() as figures:  # first: it imports matplotlib while this process imports the rest
+        from .run import run_scenario
+
+        target, report = run_scenario(scenario_file, out, assignments, ROOT, reference=reference, figures=figures)
     error = report["tip_error_mm"]
     print(f"{report['name']}: {report['wall_time_s']:.2f} s wall time, {report['real_time_factor']:.1f} x real time")
     print(f"  tip error [mm]   max x {error['max_x']:.1f}   max z {error['max_z']:.1f}   rms {error['rms']:.1f}   "

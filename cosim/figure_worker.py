@@ -1,7 +1,9 @@
-"""A run's figures drawn beside the main process. The worker is forked before the co-simulation and
-imports the figures' modules (matplotlib: most of a second) while the FMUs step; once the results
-are sent, it draws the figures in two processes, itself and one it forks, each about half of their
-CPU time (bench/figures.py), while the main process writes the tables. On a single core the main
+"""A run's figures drawn beside the main process. The worker is forked as the command starts (this
+module imports nothing heavy), imports the figures' modules (matplotlib: most of a second) while
+the main process imports its own and plans, and prepares the figures from the plan it is sent
+(cosim.plots.RunFigures: figures, axes, labels, ticks) while the FMUs step; once the results are
+sent, it finishes them in two processes, itself and one it forks, each about half of their CPU
+time (bench/figures.py), while the main process writes the tables. On a single core the main
 process draws them itself.
 
 Ctrl-C reaches the main process alone (the workers ignore SIGINT; the main process kills them),
@@ -18,11 +20,12 @@ import time
 import traceback
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import TYPE_CHECKING, Any, Callable, Iterator
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
-from .planning import Plan
+    from .planning import Plan
 
 # The run's figures (cosim.plots.RUN_FIGURES) in two shares of about the same CPU time
 # (bench/figures.py, per figure).
@@ -36,10 +39,12 @@ def cores() -> int:
 
 
 class FigureWorker:
-    """`with FigureWorker() as figures:` ... `with figures.drawing(...):` (the tables written
-    meanwhile): cosim.plots.run_figures in the worker's two processes, or here on one core."""
+    """`with FigureWorker() as figures:` ... `figures.prepare(plan, title)` ... `with
+    figures.drawing(...):` (the tables written meanwhile): cosim.plots.RunFigures of the plan in
+    the worker's two processes, or here on one core."""
 
     def __init__(self) -> None:
+        self._figure_of: tuple[Plan, str] | None = None
         self._job: tuple | None = None
         self.drawing_cpu: list[float] = []  # CPU seconds of each drawing process, once drawn
         self._process: multiprocessing.process.BaseProcess | None = None
@@ -59,23 +64,29 @@ class FigureWorker:
     def __exit__(self, *exception: object) -> None:
         self.close()
 
+    def prepare(self, plan: Plan, title: str) -> None:
+        """The figures of this plan prepared in the worker (here, on one core: at wait())."""
+        self._figure_of = (plan, title)
+        if self._connection is not None:
+            self._guarded(lambda: self._connection.send(self._figure_of))
+
     @contextlib.contextmanager
-    def drawing(self, columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
+    def drawing(self, columns: dict[str, np.ndarray], directory: Path,
                 ground: tuple[np.ndarray, np.ndarray] | None) -> Iterator[None]:
         """The figures drawn while the block runs, written when it ends; an exception in the block
         or in the worker ends the worker before it goes on (nothing writes into directory after)."""
         try:
-            self.start(columns, plan, directory, title, ground)
+            self.start(columns, directory, ground)
             yield
             self.wait()
         except BaseException:
             self.close()
             raise
 
-    def start(self, columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
+    def start(self, columns: dict[str, np.ndarray], directory: Path,
               ground: tuple[np.ndarray, np.ndarray] | None) -> None:
-        """cosim.plots.run_figures with the default kinematics begun (here, on one core: at wait())."""
-        self._job = (columns, plan, directory, title, ground)
+        """The figures' drawing with the run's columns begun (here, on one core: at wait())."""
+        self._job = (columns, directory, ground)
         if self._connection is not None:
             self._guarded(lambda: self._connection.send(self._job))
 
@@ -83,10 +94,11 @@ class FigureWorker:
         """The figures' paths once they are written; the worker's exception raised here."""
         if self._connection is None:
             from .kinematics import default
-            from .plots import run_figures
+            from .plots import RunFigures
 
-            columns, plan, directory, title, ground = self._job
-            return run_figures(columns, plan, directory, title, default(), ground)
+            plan, title = self._figure_of
+            columns, directory, ground = self._job
+            return RunFigures(plan, title, default()).write(columns, directory, ground)
         status, value = self._guarded(self._connection.recv)
         if status == "ready":
             status, value = self._guarded(self._connection.recv)
@@ -96,8 +108,8 @@ class FigureWorker:
         return paths
 
     def ready(self) -> None:
-        """Back once the worker has imported the plotting modules (as it does while the FMUs step;
-        bench/figures.py, to time the drawing alone)."""
+        """Back once the worker has prepared the figures (as it does while the FMUs step;
+        bench/figures.py, to time the drawing with the columns alone)."""
         if self._connection is not None:
             status, value = self._guarded(self._connection.recv)
             assert status == "ready", status
@@ -122,16 +134,26 @@ class FigureWorker:
 def _serve(connection: Connection, parent: int) -> None:
     _die_with_parent(parent)
     from .kinematics import default
-    from .plots import RUN_FIGURES, run_figures
+    from .plots import RUN_FIGURES, RunFigures
 
     try:
+        plan, title = connection.recv()
+    except (EOFError, BrokenPipeError):  # the command ended before it planned
+        return
+    failure: BaseException | None = None
+    try:
+        figures = RunFigures(plan, title, default())
+    except BaseException as error:  # noqa: BLE001 - raised in the main process once it waits for the figures
+        failure = error
+    try:
         connection.send(("ready", None))
-        columns, plan, directory, title, ground = connection.recv()
+        columns, directory, ground = connection.recv()
     except (EOFError, BrokenPipeError):  # the run ended without figures
         return
     try:
-        kin = default()
-        drawn, cpu = _in_two(lambda names: run_figures(columns, plan, directory, title, kin, ground, names))
+        if failure is not None:
+            raise failure
+        drawn, cpu = _in_two(lambda names: figures.write(columns, directory, ground, names))
         connection.send(("ok", (sorted(drawn, key=lambda path: RUN_FIGURES.index(path.stem)), cpu)))
     except BaseException as error:  # noqa: BLE001 - every failure goes to the main process
         connection.send(("error", _sendable(error)))

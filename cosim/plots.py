@@ -10,11 +10,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.text import Text
 from numpy.typing import NDArray
 
 from .kinematics import Kinematics
@@ -167,35 +169,70 @@ def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str |
 
 
 RUN_FIGURES = ("snapshots", "tip_path_xz", "cylinder_lengths", "joint_angles", "pressures", "pump", "soil_payload")
+Columns = dict[str, np.ndarray]
+Ground = tuple[np.ndarray, np.ndarray] | None
+Finish = Callable[[Columns, Ground], None]  # a prepared figure's curves of the run's columns
+TICKS_MADE = 10  # per axis while a figure is prepared: no axis of these figures draws more
 
 
-def run_figures(columns: dict[str, np.ndarray], plan: Plan, directory: Path, title: str,
-                kin: Kinematics | None = None, ground: tuple[np.ndarray, np.ndarray] | None = None,
-                names: tuple[str, ...] = RUN_FIGURES) -> list[Path]:
-    """The co-simulation's figures (names: those of RUN_FIGURES to draw): tip path against the
-    plan, cylinders against their references, joint angles, pressures, pump, soil and payload;
-    with phases and kin, the machine at every phase's end."""
-    directory.mkdir(parents=True, exist_ok=True)
-    pressures = [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
-    draw = {
-        "snapshots": lambda path: _snapshots(columns, plan, kin, ground, path, title),
-        "tip_path_xz": lambda path: _run_tip_path(columns, plan, path, title),
-        "cylinder_lengths": lambda path: _run_cylinders(columns, plan, path, title),
-        "joint_angles": lambda path: _run_joints(columns, plan, path, title),
-        "pressures": lambda path: _curves(columns["time"], pressures + [("hydraulics.pump.pressure", "pump")], columns,
-                                          1e-5, "pressure [bar]", path, f"{title}: chamber and pump pressures"),
-        "pump": lambda path: _pump(columns, path, title),
-        "soil_payload": lambda path: _soil(columns, path, title),
-    }
-    unknown = set(names) - set(draw)
-    if unknown:
-        raise ValueError(f"no run figure named {sorted(unknown)[0]!r}: one of {', '.join(RUN_FIGURES)}")
-    with_snapshots = kin is not None and len(plan.phase_names) > 1
-    return [draw[name](directory / f"{name}.png") for name in RUN_FIGURES
-            if name in names and (name != "snapshots" or with_snapshots)]
+class RunFigures:
+    """The co-simulation's figures: tip path against the plan, cylinders against their references,
+    joint angles, pressures, pump, soil and payload; with phases and kin, the machine at every
+    phase's end. Made in two steps: prepared from the plan (figures, axes, their labels and
+    titles, the plan's curves, the ticks their axes will draw, the texts laid out: what does not
+    depend on the run, about a third of the figures' cost, which cosim.figure_worker spends while
+    the FMUs step), then finished with the run's columns and written, each figure once."""
+
+    def __init__(self, plan: Plan, title: str, kin: Kinematics | None = None, names: tuple[str, ...] = RUN_FIGURES):
+        pressures = [(f"hydraulics.{c}.{side}", f"{c} {side}") for c in CYLINDERS for side in ("pA", "pB")]
+        prepare: dict[str, Callable[[], tuple[Figure, Finish]]] = {
+            "snapshots": lambda: _snapshots(plan, kin, title),
+            "tip_path_xz": lambda: _run_tip_path(plan, title),
+            "cylinder_lengths": lambda: _run_cylinders(plan, title),
+            "joint_angles": lambda: _run_joints(plan, title),
+            "pressures": lambda: _curves(pressures + [("hydraulics.pump.pressure", "pump")], 1e-5, "pressure [bar]",
+                                         f"{title}: chamber and pump pressures"),
+            "pump": lambda: _pump(title),
+            "soil_payload": lambda: _soil(title),
+        }
+        unknown = set(names) - set(prepare)
+        if unknown:
+            raise ValueError(f"no run figure named {sorted(unknown)[0]!r}: one of {', '.join(RUN_FIGURES)}")
+        with_snapshots = kin is not None and len(plan.phase_names) > 1
+        self._prepared = {name: _ready(*prepare[name]()) for name in RUN_FIGURES
+                          if name in names and (name != "snapshots" or with_snapshots)}
+
+    def write(self, columns: Columns, directory: Path, ground: Ground = None,
+              names: tuple[str, ...] = RUN_FIGURES) -> list[Path]:
+        """The prepared figures among names finished and written into directory, in RUN_FIGURES' order."""
+        directory.mkdir(parents=True, exist_ok=True)
+        written = []
+        for name in [name for name in self._prepared if name in names]:
+            figure, finish = self._prepared.pop(name)
+            finish(columns, ground)
+            written.append(_save(figure, directory / f"{name}.png"))
+        return written
 
 
-def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: str) -> Path:
+def run_figures(columns: Columns, plan: Plan, directory: Path, title: str, kin: Kinematics | None = None,
+                ground: Ground = None, names: tuple[str, ...] = RUN_FIGURES) -> list[Path]:
+    """RunFigures prepared and written at once (names: those of RUN_FIGURES to draw)."""
+    return RunFigures(plan, title, kin, names).write(columns, directory, ground)
+
+
+def _ready(figure: Figure, finish: Finish) -> tuple[Figure, Finish]:
+    """The figure's ticks made and its texts laid out (the layouts are cached per text and
+    renderer, and the renderer is the one its canvas draws with): what its drawing would do first."""
+    renderer = figure.canvas.get_renderer()
+    for axes in figure.axes:
+        axes.xaxis.get_major_ticks(TICKS_MADE)
+        axes.yaxis.get_major_ticks(TICKS_MADE)
+    for text in figure.findobj(lambda artist: isinstance(artist, Text) and artist.get_visible() and artist.get_text()):
+        text.get_window_extent(renderer)
+    return figure, finish
+
+
+def _snapshots(plan: Plan, kin: Kinematics, title: str) -> tuple[Figure, Finish]:
     """The machine as simulated at the start and at the end of every phase (the paper's Fig. 13),
     in its attachment plane, with the ground: panels of one scale, so their axes are shared and
     labelled at the figure's edges."""
@@ -206,15 +243,7 @@ def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: 
     rows = (count + cols - 1) // cols
     figure, axes = _figure(4 * cols, 3.2 * rows, rows, cols, Margins(left=0.75, bottom=0.5, top=0.6, width_gap=0.2,
                                                                         height_gap=0.35), sharex=True, sharey=True)
-    joints = np.column_stack([columns[f"mechanics.joint.{j}"] for j in ("theta1", "theta2", "theta3", "a3", "theta4")])
-    for axis, t, label in zip(axes.flat, times, labels):
-        index = min(np.searchsorted(columns["time"], t - 1e-9), len(columns["time"]) - 1)
-        if ground is not None:
-            axis.fill_between(ground[0] * 1000.0, ground[1] * 1000.0, ground[1].min() * 1000.0 - 1000.0,
-                              color="burlywood", alpha=0.5, linewidth=0)
-        _draw_machine(axis, kin, joints[index], "0.15", None)
-        swing = np.degrees(joints[index, 0])
-        axis.set_title(f"t = {columns['time'][index]:.0f} s: {label} (swing {swing:.0f} deg)", fontsize="small")
+    for axis in axes.flat[:count]:
         axis.set_xlim(-500, 10000)
         axis.set_ylim(-2500, 7000)
         axis.set_aspect("equal")
@@ -229,106 +258,131 @@ def _snapshots(columns, plan: Plan, kin: Kinematics, ground, path: Path, title: 
     for axis in list(axes.flat)[count:]:
         axis.axis("off")
     figure.suptitle(f"{title}: the machine at the end of each phase")
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        joints = np.column_stack([columns[f"mechanics.joint.{j}"] for j in ("theta1", "theta2", "theta3", "a3", "theta4")])
+        for axis, t, label in zip(axes.flat, times, labels):
+            index = min(np.searchsorted(columns["time"], t - 1e-9), len(columns["time"]) - 1)
+            if ground is not None:
+                axis.fill_between(ground[0] * 1000.0, ground[1] * 1000.0, ground[1].min() * 1000.0 - 1000.0,
+                                  color="burlywood", alpha=0.5, linewidth=0)
+            _draw_machine(axis, kin, joints[index], "0.15", None)
+            swing = np.degrees(joints[index, 0])
+            axis.set_title(f"t = {columns['time'][index]:.0f} s: {label} (swing {swing:.0f} deg)", fontsize="small")
+    return figure, finish
 
 
-def _run_tip_path(columns, plan: Plan, path: Path, title: str) -> Path:
+def _run_tip_path(plan: Plan, title: str) -> tuple[Figure, Finish]:
     figure, ((xz,), (error,)) = _figure(9, 7, 2, 1, height_ratios=(2, 1))
-    radius = np.hypot(columns["mechanics.tip.x"], columns["mechanics.tip.y"])
-    planned = np.hypot(columns["plan.tip.x"], columns["plan.tip.y"])
-    xz.plot(planned * 1000.0, columns["plan.tip.z"] * 1000.0, "--", color="tab:red", label="plan")
-    xz.plot(radius * 1000.0, columns["mechanics.tip.z"] * 1000.0, color="tab:blue", label="co-simulation")
-    targets = np.array([np.interp(plan.keypoint_times, plan.time, plan.tip[:, i]) for i in range(3)])
-    xz.plot(np.hypot(targets[0], targets[1]) * 1000.0, targets[2] * 1000.0, "o", color="tab:red", markersize=5,
-            markerfacecolor="none", label="targets (key points)")
     xz.set_xlabel("x (radial, in the attachment plane) [mm]")
     xz.set_ylabel("z [mm]")
     xz.set_aspect("equal", adjustable="datalim")
-    xz.legend(fontsize="small")
     xz.grid(True, alpha=0.3)
     xz.set_title(f"{title}: bucket tip path")
-    for axis, label in (("x", "x"), ("z", "z")):
-        _series(error, columns["time"], (columns[f"mechanics.tip.{axis}"] - columns[f"plan.tip.{axis}"]) * 1000.0,
-                label=f"error in {label}")
     error.set_xlabel("time [s]")
     error.set_ylabel("tip error [mm]")
-    error.legend(fontsize="small")
     error.grid(True, alpha=0.3)
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        radius = np.hypot(columns["mechanics.tip.x"], columns["mechanics.tip.y"])
+        planned = np.hypot(columns["plan.tip.x"], columns["plan.tip.y"])
+        xz.plot(planned * 1000.0, columns["plan.tip.z"] * 1000.0, "--", color="tab:red", label="plan")
+        xz.plot(radius * 1000.0, columns["mechanics.tip.z"] * 1000.0, color="tab:blue", label="co-simulation")
+        targets = np.array([np.interp(plan.keypoint_times, plan.time, plan.tip[:, i]) for i in range(3)])
+        xz.plot(np.hypot(targets[0], targets[1]) * 1000.0, targets[2] * 1000.0, "o", color="tab:red", markersize=5,
+                markerfacecolor="none", label="targets (key points)")
+        xz.legend(fontsize="small")
+        for axis, label in (("x", "x"), ("z", "z")):
+            _series(error, columns["time"], (columns[f"mechanics.tip.{axis}"] - columns[f"plan.tip.{axis}"]) * 1000.0,
+                    label=f"error in {label}")
+        error.legend(fontsize="small")
+    return figure, finish
 
 
-def _run_cylinders(columns, plan: Plan, path: Path, title: str) -> Path:
+def _run_cylinders(plan: Plan, title: str) -> tuple[Figure, Finish]:
     figure, axes = _figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
     for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
         _series(axis, plan.time, plan.actuators[:, index] * 1000.0, "--", color="0.4", label="reference")
-        _series(axis, columns["time"], columns[f"mechanics.{name}.length"] * 1000.0, color=f"C{index}", label="actual")
         axis.set_title(f"{name} cylinder", fontsize="medium")
         axis.set_ylabel("length [mm]")
         axis.grid(True, alpha=0.3)
-        axis.legend(fontsize="x-small")
     for axis in axes[1]:
         axis.set_xlabel("time [s]")
     figure.suptitle(f"{title}: cylinder lengths against their references")
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
+            _series(axis, columns["time"], columns[f"mechanics.{name}.length"] * 1000.0, color=f"C{index}",
+                    label="actual")
+            axis.legend(fontsize="x-small")
+    return figure, finish
 
 
-def _run_joints(columns, plan: Plan, path: Path, title: str) -> Path:
+def _run_joints(plan: Plan, title: str) -> tuple[Figure, Finish]:
     """The joint angles against the plan's (dashed), the telescope's a3 below."""
     figure, ((angles,), (arm,)) = _figure(9, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
-    for index, (label, column) in enumerate(zip(JOINT_LABELS, (0, 1, 2, 4))):
-        name = ("theta1", "theta2", "theta3", "theta4")[index]
-        _series(angles, plan.time, np.degrees(plan.joints[:, column]), "--", color=f"C{index}", linewidth=0.9)
-        _series(angles, columns["time"], np.degrees(columns[f"mechanics.joint.{name}"]), color=f"C{index}", label=label)
-    angles.plot([], [], "--", color="0.4", linewidth=0.9, label="plan")
+    names = ("theta1", "theta2", "theta3", "theta4")
     angles.set_ylabel("joint angle [deg]")
-    angles.legend(fontsize="x-small", ncol=5)
-    _series(arm, plan.time, plan.joints[:, 3] * 1000.0, "--", color="tab:purple", linewidth=0.9)
-    _series(arm, columns["time"], columns["mechanics.joint.a3"] * 1000.0, color="tab:purple")
     arm.set_ylabel("$a_3$ [mm]")
     arm.set_xlabel("time [s]")
     for axis in (angles, arm):
         axis.grid(True, alpha=0.3)
         _keypoint_lines(axis, plan)
     angles.set_title(f"{title}: joint angles against the plan")
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        for index, (label, column) in enumerate(zip(JOINT_LABELS, (0, 1, 2, 4))):
+            _series(angles, plan.time, np.degrees(plan.joints[:, column]), "--", color=f"C{index}", linewidth=0.9)
+            _series(angles, columns["time"], np.degrees(columns[f"mechanics.joint.{names[index]}"]), color=f"C{index}",
+                    label=label)
+        angles.plot([], [], "--", color="0.4", linewidth=0.9, label="plan")
+        angles.legend(fontsize="x-small", ncol=5)
+        _series(arm, plan.time, plan.joints[:, 3] * 1000.0, "--", color="tab:purple", linewidth=0.9)
+        _series(arm, columns["time"], columns["mechanics.joint.a3"] * 1000.0, color="tab:purple")
+    return figure, finish
 
 
-def _pump(columns, path: Path, title: str) -> Path:
-    return _stacked(columns, [("pump flow [L/min]", [("hydraulics.pump.flow", 60000.0, None)]),
-                              ("pump power [kW]", [("hydraulics.pump.power", 1e-3, None)])], path, f"{title}: pump")
+def _pump(title: str) -> tuple[Figure, Finish]:
+    return _stacked([("pump flow [L/min]", [("hydraulics.pump.flow", 60000.0, None)]),
+                     ("pump power [kW]", [("hydraulics.pump.power", 1e-3, None)])], f"{title}: pump")
 
 
-def _soil(columns, path: Path, title: str) -> Path:
+def _soil(title: str) -> tuple[Figure, Finish]:
     forces = [(f"mechanics.soil.force_{axis}", 1e-3, f"force {axis}") for axis in ("x", "z")]
-    return _stacked(columns, [("soil force [kN]", forces), ("payload [kg]", [("mechanics.payload.mass", 1.0, None)])],
-                    path, f"{title}: soil force on the tip and payload")
+    return _stacked([("soil force [kN]", forces), ("payload [kg]", [("mechanics.payload.mass", 1.0, None)])],
+                    f"{title}: soil force on the tip and payload")
 
 
-def _stacked(columns, panels, path: Path, title: str) -> Path:
+def _stacked(panels, title: str) -> tuple[Figure, Finish]:
     """Panels over a shared time axis; each panel: (y label, [(column, scale, legend label or None)])."""
     figure, axes = _figure(8, 2.5 * len(panels), len(panels), 1, Margins(height_gap=0.2), sharex=True)
     for (axis,), (ylabel, curves) in zip(axes, panels):
-        for column, scale, label in curves:
-            _series(axis, columns["time"], columns[column] * scale, label=label)
-        if any(label for _, _, label in curves):
-            axis.legend(fontsize="small")
         axis.set_ylabel(ylabel)
         axis.grid(True, alpha=0.3)
     axes[-1, 0].set_xlabel("time [s]")
     axes[0, 0].set_title(title)
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        for (axis,), (ylabel, curves) in zip(axes, panels):
+            for column, scale, label in curves:
+                _series(axis, columns["time"], columns[column] * scale, label=label)
+            if any(label for _, _, label in curves):
+                axis.legend(fontsize="small")
+    return figure, finish
 
 
-def _curves(time, names, columns, scale: float, ylabel: str, path: Path, title: str) -> Path:
+def _curves(names, scale: float, ylabel: str, title: str) -> tuple[Figure, Finish]:
     figure, ((axis,),) = _figure(9, 5)
-    for column, label in names:
-        _series(axis, time, columns[column] * scale, label=label)
     axis.set_xlabel("time [s]")
     axis.set_ylabel(ylabel)
     axis.grid(True, alpha=0.3)
-    axis.legend(fontsize="x-small", ncol=3)
     axis.set_title(title)
-    return _save(figure, path)
+
+    def finish(columns: Columns, ground: Ground) -> None:
+        for column, label in names:
+            _series(axis, columns["time"], columns[column] * scale, label=label)
+        axis.legend(fontsize="x-small", ncol=3)
+    return figure, finish
 
 
 def reference_figure(time: np.ndarray, tip_distance_mm: np.ndarray, pressure_difference_bar: np.ndarray, plan: Plan,

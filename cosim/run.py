@@ -2,6 +2,7 @@
 figures, all or nothing."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 from pathlib import Path
@@ -173,11 +174,13 @@ def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[st
 
 
 def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], root: Path,
-                 progress: bool = True, reference: bool = False) -> tuple[Path, dict[str, Any]]:
+                 progress: bool = True, reference: bool = False, figures: FigureWorker | None = None
+                 ) -> tuple[Path, dict[str, Any]]:
     """The scenario's run into out (default results/<name>/); with reference, its monolithic
     reference too (cosim.monolithic, written as timeseries_reference.csv) and the co-simulation's
     coupling error against it in summary.json and figures/coupling_error.png. The figures are
-    drawn by a cosim.figure_worker, which imports the plotting modules while the FMUs step."""
+    drawn by a cosim.figure_worker (figures: one started already, as `excavator run` does first),
+    which prepares them while the FMUs step."""
     scenario = load_scenario(scenario_file)
     if reference and scenario.run.algorithm == ALGORITHM:
         raise ValueError(f"{scenario_file}: run.algorithm = \"{ALGORITHM}\" is the reference itself: --reference "
@@ -186,7 +189,10 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
     parameters = checked_parameters(scenario, system, assignments)
     plan = plan_scenario(scenario)
     target = out or root / "results" / scenario.name
-    with FigureWorker() as figures:
+    with contextlib.ExitStack() as stack:
+        if figures is None:
+            figures = stack.enter_context(FigureWorker())
+        figures.prepare(plan, scenario.name)
         return target, _simulate_and_write(scenario, plan, system, parameters, target, figures, progress, reference)
 
 
@@ -205,7 +211,7 @@ def _simulate_and_write(scenario: Scenario, plan: Plan, system: System, paramete
     columns = timeseries_columns(result, plan)
     ground = ground_profile(result.parameters[system.instance_of(MECHANICS)])
     with output_directory(target) as staging:
-        with figures.drawing(columns, plan, staging / "figures", scenario.name, ground):
+        with figures.drawing(columns, staging / "figures", ground):
             write_csv(staging / "timeseries.csv", columns)
             write_json(staging / "summary.json", report)
         if monolithic is not None:

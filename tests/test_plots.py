@@ -75,8 +75,10 @@ def run_like():
 def test_the_worker_writes_the_figures_drawn_here(run_like, tmp_path: Path):
     plan, columns = run_like
     here = plots.run_figures(columns, plan, tmp_path / "here", "test", default(), None)
-    with FigureWorker() as worker, worker.drawing(columns, plan, tmp_path / "worker", "test", None):
-        pass
+    with FigureWorker() as worker:
+        worker.prepare(plan, "test")
+        with worker.drawing(columns, tmp_path / "worker", None):
+            pass
     assert sorted(p.name for p in here) == sorted(f"{name}.png" for share in SHARES for name in share)
     for path in here:
         drawn = tmp_path / "worker" / path.name
@@ -88,6 +90,7 @@ def test_the_workers_failure_is_raised_here(run_like, tmp_path: Path):
     plan, columns = run_like
     for missing in ("mechanics.soil.force_z", "hydraulics.pump.pressure"):
         with pytest.raises((KeyError, RuntimeError), match=missing):
-            with FigureWorker() as worker, worker.drawing({k: v for k, v in columns.items() if k != missing}, plan,
-                                                          tmp_path / missing, "test", None):
-                pass
+            with FigureWorker() as worker:
+                worker.prepare(plan, "test")
+                with worker.drawing({k: v for k, v in columns.items() if k != missing}, tmp_path / missing, None):
+                    pass
