@@ -16,9 +16,11 @@ import ctypes
 import multiprocessing
 import os
 import signal
+import threading
 import time
 import traceback
 from multiprocessing.connection import Connection
+from multiprocessing.reduction import ForkingPickler
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, Iterator
 
@@ -46,6 +48,7 @@ class FigureWorker:
     def __init__(self) -> None:
         self._figure_of: tuple[Plan, str] | None = None
         self._job: tuple | None = None
+        self._sender: tuple[threading.Thread, list[BaseException]] | None = None
         self.drawing_cpu: list[float] = []  # CPU seconds of each drawing process, once drawn
         self._process: multiprocessing.process.BaseProcess | None = None
         self._connection: Connection | None = None
@@ -68,7 +71,7 @@ class FigureWorker:
         """The figures of this plan prepared in the worker (here, on one core: at wait())."""
         self._figure_of = (plan, title)
         if self._connection is not None:
-            self._guarded(lambda: self._connection.send(self._figure_of))
+            self._send(self._figure_of)
 
     @contextlib.contextmanager
     def drawing(self, columns: dict[str, np.ndarray], directory: Path,
@@ -88,7 +91,7 @@ class FigureWorker:
         """The figures' drawing with the run's columns begun (here, on one core: at wait())."""
         self._job = (columns, directory, ground)
         if self._connection is not None:
-            self._guarded(lambda: self._connection.send(self._job))
+            self._send(self._job)
 
     def wait(self) -> list[Path]:
         """The figures' paths once they are written; the worker's exception raised here."""
@@ -99,6 +102,7 @@ class FigureWorker:
             plan, title = self._figure_of
             columns, directory, ground = self._job
             return RunFigures(plan, title, default()).write(columns, directory, ground)
+        self._guarded(self._sent)
         status, value = self._guarded(self._connection.recv)
         if status == "ready":
             status, value = self._guarded(self._connection.recv)
@@ -111,8 +115,34 @@ class FigureWorker:
         """Back once the worker has prepared the figures (as it does while the FMUs step;
         bench/figures.py, to time the drawing with the columns alone)."""
         if self._connection is not None:
+            self._guarded(self._sent)
             status, value = self._guarded(self._connection.recv)
             assert status == "ready", status
+
+    def _send(self, message: object) -> None:
+        """The message pickled here and written to the worker by a thread: the pipe holds 64 KiB,
+        and the worker reads only once it has imported (the plan) or prepared (the columns), while
+        this process goes on (sends keep their order: each waits for the one before)."""
+        payload = ForkingPickler.dumps(message)
+        self._guarded(self._sent)
+        failure: list[BaseException] = []
+
+        def write() -> None:
+            try:
+                self._connection.send_bytes(payload)
+            except BaseException as error:  # noqa: BLE001 - raised in this process's main thread by _sent
+                failure.append(error)
+        self._sender = (threading.Thread(target=write, name="excavator figures sender", daemon=True), failure)
+        self._sender[0].start()
+
+    def _sent(self) -> None:
+        """Back once the last message is written; its failure raised here."""
+        if self._sender is not None:
+            thread, failure = self._sender
+            thread.join()
+            self._sender = None
+            if failure:
+                raise failure[0]
 
     def _guarded(self, call: Callable[[], Any]) -> Any:
         try:
@@ -126,6 +156,9 @@ class FigureWorker:
             self._process.kill()  # its own child dies with it (PR_SET_PDEATHSIG)
             self._process.join()
             self._process = None
+        if self._sender is not None:  # its write fails now that the worker's end is closed
+            self._sender[0].join()
+            self._sender = None
         if self._connection is not None:
             self._connection.close()
             self._connection = None
@@ -140,59 +173,110 @@ def _serve(connection: Connection, parent: int) -> None:
         plan, title = connection.recv()
     except (EOFError, BrokenPipeError):  # the command ended before it planned
         return
+    # Forked before either process prepares: a font both opened before a fork would be read by
+    # both through one file offset (FreeType reads glyphs from the file as it needs them).
+    second = _Second(lambda: RunFigures(plan, title, default(), SHARES[1]))
     failure: BaseException | None = None
     try:
-        figures = RunFigures(plan, title, default())
+        figures = RunFigures(plan, title, default(), SHARES[0])
+        second.prepared()
     except BaseException as error:  # noqa: BLE001 - raised in the main process once it waits for the figures
         failure = error
     try:
         connection.send(("ready", None))
-        columns, directory, ground = connection.recv()
+        job = connection.recv_bytes()
     except (EOFError, BrokenPipeError):  # the run ended without figures
+        second.end()
         return
     try:
         if failure is not None:
             raise failure
-        drawn, cpu = _in_two(lambda names: figures.write(columns, directory, ground, names))
-        connection.send(("ok", (sorted(drawn, key=lambda path: RUN_FIGURES.index(path.stem)), cpu)))
+        second.start(job)
+        started = time.process_time()
+        first = figures.write(*ForkingPickler.loads(job))
+        cpu = time.process_time() - started
+        drawn, second_cpu = second.written()
+        connection.send(("ok", (sorted(first + drawn, key=lambda path: RUN_FIGURES.index(path.stem)),
+                                [cpu, second_cpu])))
     except BaseException as error:  # noqa: BLE001 - every failure goes to the main process
+        second.end()
         connection.send(("error", _sendable(error)))
 
 
-def _in_two(draw: Callable[[tuple[str, ...]], list[Path]]) -> tuple[list[Path], list[float]]:
-    """draw(SHARES[1]) in a forked child while this process draws SHARES[0]: the paths of both and
-    the CPU seconds each process drew for."""
-    read, write = os.pipe()
-    parent = os.getpid()
-    pid = os.fork()
-    if pid == 0:
-        os.close(read)
-        code = 0
-        try:
-            _die_with_parent(parent)
-            started = time.process_time()
-            paths = draw(SHARES[1])
-            os.write(write, "\n".join([repr(time.process_time() - started)] + [str(p) for p in paths]).encode())
-        except BaseException:  # noqa: BLE001 - its traceback goes to the parent
-            os.write(write, ("\0" + traceback.format_exc()).encode())
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(write)
-    started = time.process_time()
-    try:
-        first = draw(SHARES[0])
-    except BaseException:
-        os.kill(pid, signal.SIGKILL)
-        raise
-    finally:
-        with os.fdopen(read, "rb") as pipe:
+class _Second:
+    """The worker's second drawing process: forked with the plan, it prepares SHARES[1] (prepare()),
+    says so, then writes them with the job's columns it is sent (the pickled bytes the worker
+    received) and replies with its CPU seconds of writing and the paths, or its traceback."""
+
+    def __init__(self, prepare: Callable[[], Any]) -> None:
+        parent = os.getpid()
+        job_read, self._job = os.pipe()
+        self._reply, reply_write = os.pipe()
+        self._pid = os.fork()
+        if self._pid == 0:
+            os.close(self._job)
+            os.close(self._reply)
+            code = 0
+            try:
+                _die_with_parent(parent)
+                figures = prepare()
+                os.write(reply_write, b"r")
+                with os.fdopen(job_read, "rb") as pipe:
+                    job = pipe.read()
+                if job:  # else the worker ended without a job
+                    started = time.process_time()
+                    paths = figures.write(*ForkingPickler.loads(job))
+                    _write_all(reply_write, "\n".join([repr(time.process_time() - started)]
+                                                      + [str(p) for p in paths]).encode())
+            except BaseException:  # noqa: BLE001 - its traceback goes to the worker
+                _write_all(reply_write, ("\0" + traceback.format_exc()).encode())
+                code = 1
+            finally:
+                os._exit(code)
+        os.close(job_read)
+        os.close(reply_write)
+
+    def prepared(self) -> None:
+        """Back once the second process has prepared its figures; its failure raised here."""
+        if os.read(self._reply, 1) != b"r":
+            self._raise()
+
+    def start(self, job: bytes) -> None:
+        _write_all(self._job, job)
+        os.close(self._job)
+        self._job = -1
+
+    def written(self) -> tuple[list[Path], float]:
+        """Its paths and CPU seconds, once it has written its figures."""
+        with os.fdopen(self._reply, "rb") as pipe:
             reply = pipe.read().decode()
-        os.waitpid(pid, 0)
-    if reply.startswith("\0"):
-        raise RuntimeError(f"drawing {', '.join(SHARES[1])} failed:\n{reply[1:]}")
-    cpu, *second = reply.splitlines()
-    return first + [Path(line) for line in second], [time.process_time() - started, float(cpu)]
+        self._reply = -1
+        os.waitpid(self._pid, 0)
+        self._pid = 0
+        if not reply or reply.startswith("\0"):
+            raise RuntimeError(f"drawing {', '.join(SHARES[1])} failed:\n{reply[1:]}")
+        cpu, *paths = reply.splitlines()
+        return [Path(line) for line in paths], float(cpu)
+
+    def _raise(self) -> None:
+        with os.fdopen(self._reply, "rb") as pipe:
+            reply = pipe.read().decode()
+        self._reply = -1
+        self.end()
+        raise RuntimeError(f"preparing {', '.join(SHARES[1])} failed:\n{reply[1:]}")
+
+    def end(self) -> None:
+        """The second process killed (if it still runs) and reaped."""
+        if self._pid:
+            os.kill(self._pid, signal.SIGKILL)
+            os.waitpid(self._pid, 0)
+            self._pid = 0
+
+
+def _write_all(descriptor: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(descriptor, view):]
 
 
 def _die_with_parent(parent: int) -> None:
