@@ -17,6 +17,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
+from matplotlib.ticker import AutoLocator
+from matplotlib.transforms import ScaledTranslation
 from numpy.typing import NDArray
 
 from .kinematics import Kinematics
@@ -25,6 +27,10 @@ from .planning import Plan
 from .png import write_png
 
 DPI = 120  # the figures' resolution, dots per inch
+# An x axis's label, points below its axes: where matplotlib put it under tick labels of 10 pt
+# DejaVu Sans (tick 3.5 + pad 3.5 + the labels' line + label pad 4), for every axes of these
+# figures; placed there, the axis does not lay its tick labels out twice more to find it.
+XLABEL_BELOW = 21.0
 JOINT_LABELS = (r"$\theta_1$ swing", r"$\theta_2$ boom", r"$\theta_3$ arm", r"$\theta_4$ bucket")
 # Bodies as chains of pins, for drawing the attachment.
 BODIES = (("C", "B", "D", "F"), ("F", "E", "G"), ("G", "H", "K"), ("K", "J"), ("J", "L"), ("G", "L", "tip"))
@@ -80,7 +86,23 @@ def _figure(width: float, height: float, rows: int = 1, cols: int = 1, margins: 
                                height_ratios=ratios)
     with matplotlib.rc_context({"axes.titley": 1.0}):  # a title's place fixed, not searched at every draw
         axes = spec.subplots(squeeze=False, **grid)
+    below = ScaledTranslation(0.0, -XLABEL_BELOW / 72.0, figure.dpi_scale_trans)
+    for axis in axes.flat:
+        axis.xaxis.set_major_locator(InView())
+        axis.yaxis.set_major_locator(InView())
+        axis.xaxis.set_label_coords(0.5, 0.0, transform=axis.transAxes + below)
     return figure, axes
+
+
+class InView(AutoLocator):
+    """matplotlib's default ticks, those within the view alone: AutoLocator gives one more on each
+    side, which the axis made, labelled and then did not draw."""
+
+    def __call__(self) -> np.ndarray:
+        ticks = np.asarray(super().__call__())
+        low, high = sorted(self.axis.get_view_interval())
+        slack = 1e-10 * (high - low)  # the axis draws a tick this close outside (transforms._interval_contains_close)
+        return ticks[(ticks >= low - slack) & (ticks <= high + slack)]
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -172,7 +194,7 @@ RUN_FIGURES = ("snapshots", "tip_path_xz", "cylinder_lengths", "joint_angles", "
 Columns = dict[str, np.ndarray]
 Ground = tuple[np.ndarray, np.ndarray] | None
 Finish = Callable[[Columns, Ground], None]  # a prepared figure's curves of the run's columns
-TICKS_MADE = 10  # per axis while a figure is prepared: no axis of these figures draws more
+TICKS_MADE = 5  # per axis while a figure is prepared: most axes of these figures draw 5 to 8, the rest made then
 
 
 class RunFigures:
@@ -227,6 +249,8 @@ def _ready(figure: Figure, finish: Finish) -> tuple[Figure, Finish]:
     for axes in figure.axes:
         axes.xaxis.get_major_ticks(TICKS_MADE)
         axes.yaxis.get_major_ticks(TICKS_MADE)
+        if not axes.yaxis.label.get_text():  # nothing to place
+            axes.yaxis.set_label_coords(0.0, 0.5)
     for text in figure.findobj(lambda artist: isinstance(artist, Text) and artist.get_visible() and artist.get_text()):
         text.get_window_extent(renderer)
     return figure, finish
