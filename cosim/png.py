@@ -23,11 +23,12 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 def write_png(path: Path, pixels: NDArray[np.uint8], dpi: float, level: int = 1) -> Path:
     """pixels: rows x columns x (RGB or RGBA, the alpha dropped: an opaque figure's carries nothing)."""
     rows, columns = pixels.shape[:2]
-    rgb = np.ascontiguousarray(pixels[:, :, :3]).reshape(rows, 3 * columns)
+    rgb = pixels[:, :, :3]
     filtered = np.empty((rows, 3 * columns + 1), np.uint8)
     filtered[:, 0] = _UP
-    filtered[0, 1:] = rgb[0]
-    np.subtract(rgb[1:], rgb[:-1], out=filtered[1:, 1:])  # modulo 256, as the filter is defined
+    differences = filtered[:, 1:].reshape(rows, columns, 3)  # a view: the rows' bytes after their filter type
+    differences[0] = rgb[0]
+    np.subtract(rgb[1:], rgb[:-1], out=differences[1:])  # modulo 256, as the filter is defined
     per_metre = int(dpi * _INCHES_PER_METRE + 0.5)
     with open(path, "wb") as file:
         file.write(SIGNATURE)
