@@ -31,7 +31,10 @@ DPI = 120  # the figures' resolution, dots per inch
 # DejaVu Sans (tick 3.5 + pad 3.5 + the labels' line + label pad 4), for every axes of these
 # figures; placed there, the axis does not lay its tick labels out twice more to find it.
 XLABEL_BELOW = 21.0
-JOINT_LABELS = (r"$\theta_1$ swing", r"$\theta_2$ boom", r"$\theta_3$ arm", r"$\theta_4$ bucket")
+# Symbols in Unicode (DejaVu Sans has them), not mathtext: its parser takes 0.4 s to build in every
+# process that draws one.
+JOINT_LABELS = ("\u03b8\u2081 swing", "\u03b8\u2082 boom", "\u03b8\u2083 arm", "\u03b8\u2084 bucket")
+ARM_LENGTH = "a\u2083"
 # Bodies as chains of pins, for drawing the attachment.
 BODIES = (("C", "B", "D", "F"), ("F", "E", "G"), ("G", "H", "K"), ("K", "J"), ("J", "L"), ("G", "L", "tip"))
 CYLINDER_PINS = (("A", "B"), ("D", "E"), ("H", "J"))
@@ -133,8 +136,8 @@ def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
         _series(angles, plan.time, np.degrees(plan.joints[:, column]), label=label)
     angles.set_ylabel("joint angle [deg]")
     angles.legend(loc="best", fontsize="small")
-    _series(arm, plan.time, plan.joints[:, 3] * 1000.0, color="tab:purple", label="$a_3$ arm length")
-    arm.set_ylabel("$a_3$ [mm]")
+    _series(arm, plan.time, plan.joints[:, 3] * 1000.0, color="tab:purple", label=f"{ARM_LENGTH} arm length")
+    arm.set_ylabel(f"{ARM_LENGTH} [mm]")
     arm.set_xlabel("time [s]")
     for axis in (angles, arm):
         axis.grid(True, alpha=0.3)
@@ -347,7 +350,7 @@ def _run_joints(plan: Plan, title: str) -> tuple[Figure, Finish]:
     figure, ((angles,), (arm,)) = _figure(9, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
     names = ("theta1", "theta2", "theta3", "theta4")
     angles.set_ylabel("joint angle [deg]")
-    arm.set_ylabel("$a_3$ [mm]")
+    arm.set_ylabel(f"{ARM_LENGTH} [mm]")
     arm.set_xlabel("time [s]")
     for axis in (angles, arm):
         axis.grid(True, alpha=0.3)
