@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from .machine import ACTUATORS
 from .planning import Plan
+from .results import write_table
 
 SIGNALS = ("reference", "reference_rate", "reference_acceleration", "reference_jerk")
 PLAN_FILE = "plan.csv"  # in the Trajectory FMU's resources/
@@ -41,5 +42,4 @@ def write_plan(path: Path, plan: Plan, period: float, outputs: list[str]) -> Non
     missing = [name for name in outputs if name not in columns]
     if missing:
         raise ValueError(f"the plan has no column for the trajectory's output {missing[0]!r}")
-    table = np.column_stack([times] + [columns[name] for name in outputs])
-    np.savetxt(path, table, delimiter=",", header=",".join(["time", *outputs]), comments="", fmt="%.17g")
+    write_table(path, ["time", *outputs], np.column_stack([times] + [columns[name] for name in outputs]), 17)
