@@ -29,9 +29,9 @@ if TYPE_CHECKING:
 
     from .planning import Plan
 
-# The run's figures (cosim.plots.RUN_FIGURES) in two shares of about the same CPU time
-# (bench/figures.py, per figure).
-SHARES = (("snapshots", "tip_path_xz", "pressures", "pump"), ("cylinder_lengths", "joint_angles", "soil_payload"))
+# The run's figures (cosim.plots.RUN_FIGURES) in two shares of about the same CPU time, prepared
+# and written (bench/figures.py, per figure: 1.31 s and 1.33 s on a loaded machine).
+SHARES = (("snapshots", "tip_path_xz", "pressures"), ("cylinder_lengths", "joint_angles", "pump", "soil_payload"))
 _PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
 
 
