@@ -5,7 +5,10 @@ Each figure is drawn once, at the resolution it is written in, with its axes pla
 made (fixed margins in inches): tight_layout measured every text by drawing the figure once more,
 and a figure made at another resolution than it was saved at laid out its text twice. Time series
 longer than four samples per pixel column are drawn through the samples that cover the same pixels
-(`envelope`). bench/figures.py measures both."""
+(`envelope`). An axis makes only the ticks within its view (`InView`) and an x label goes where
+matplotlib's search put it (XLABEL_BELOW). A run's figures are prepared from the plan before the
+run's columns exist (`RunFigures`), so that the figure worker does that while the FMUs step.
+bench/figures.py measures all of it."""
 from __future__ import annotations
 
 from dataclasses import dataclass
