@@ -1,6 +1,6 @@
 """A run's figures drawn beside the main process. The worker is forked as the command starts (this
-module imports nothing heavy), imports the figures' modules (matplotlib: most of a second) while
-the main process imports its own and plans, and prepares the figures from the plan it is sent
+module imports nothing heavy; numpy, which both need, just before), imports the figures' modules
+(matplotlib: most of a second) while the main process imports its own and plans, and prepares the figures from the plan it is sent
 (cosim.plots.RunFigures: figures, axes, labels, ticks) while the FMUs step; once the results are
 sent, it finishes them in two processes, itself and one it forks, each about half of their CPU
 time (bench/figures.py), while the main process writes the tables. On a single core the main
@@ -54,6 +54,8 @@ class FigureWorker:
         self._connection: Connection | None = None
         if cores() < 2:
             return
+        import numpy  # noqa: F401 - before the fork: both processes need it (0.2 s), the worker inherits it
+
         context = multiprocessing.get_context("fork")  # inherits what is imported; no thread runs yet
         self._connection, child = context.Pipe()
         self._process = context.Process(target=_serve, args=(child, os.getpid()), name="excavator figures",
