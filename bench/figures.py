@@ -205,8 +205,8 @@ def main() -> None:
                       f"{args.repeats}); the co-simulation's own wall time in that run {cosim:.2f} s, everything else "
                       f"{wall - cosim:.2f} s")
             if args.against:
-                print(f"  this tree / {args.against}: {min(runs['this tree'])[0] / min(runs[str(args.against)])[0]:.2f} "
-                      "(wall, best against best)")
+                ratio = min(runs["this tree"])[0] / min(runs[str(args.against)])[0]
+                print(f"  this tree / {args.against}: {ratio:.2f} (wall, best against best)")
 
 
 if __name__ == "__main__":

@@ -1,10 +1,10 @@
 """A run's figures drawn beside the main process. The worker is forked as the command starts (this
 module imports nothing heavy; numpy, which both need, just before), imports the figures' modules
-(matplotlib: most of a second) while the main process imports its own and plans, and prepares the figures from the plan it is sent
+(matplotlib: most of a second) while the main process imports its own and plans, then forks a
+second process, and both prepare their share of the figures from the plan they are sent
 (cosim.plots.RunFigures: figures, axes, labels, ticks) while the FMUs step; once the results are
-sent, it finishes them in two processes, itself and one it forks, each about half of their CPU
-time (bench/figures.py), while the main process writes the tables. On a single core the main
-process draws them itself.
+sent, they finish them, each about half of their CPU time (bench/figures.py), while the main
+process writes the tables. On a single core the main process draws them itself.
 
 Ctrl-C reaches the main process alone (the workers ignore SIGINT; the main process kills them),
 and a worker dies with its parent (Linux PR_SET_PDEATHSIG), so that nothing is written into a
@@ -268,11 +268,15 @@ class _Second:
         raise RuntimeError(f"preparing {', '.join(SHARES[1])} failed:\n{reply[1:]}")
 
     def end(self) -> None:
-        """The second process killed (if it still runs) and reaped."""
+        """The second process killed (if it still runs) and reaped, its pipes closed."""
         if self._pid:
             os.kill(self._pid, signal.SIGKILL)
             os.waitpid(self._pid, 0)
             self._pid = 0
+        for descriptor in (self._job, self._reply):
+            if descriptor >= 0:
+                os.close(descriptor)
+        self._job = self._reply = -1
 
 
 def _write_all(descriptor: int, data: bytes) -> None:

@@ -290,7 +290,8 @@ def _snapshots(plan: Plan, kin: Kinematics, title: str) -> tuple[Figure, Finish]
     figure.suptitle(f"{title}: the machine at the end of each phase")
 
     def finish(columns: Columns, ground: Ground) -> None:
-        joints = np.column_stack([columns[f"mechanics.joint.{j}"] for j in ("theta1", "theta2", "theta3", "a3", "theta4")])
+        joints = np.column_stack([columns[f"mechanics.joint.{joint}"]
+                                  for joint in ("theta1", "theta2", "theta3", "a3", "theta4")])
         for axis, t, label in zip(axes.flat, times, labels):
             index = min(np.searchsorted(columns["time"], t - 1e-9), len(columns["time"]) - 1)
             if ground is not None:
