@@ -200,7 +200,7 @@ RUN_FIGURES = ("snapshots", "tip_path_xz", "cylinder_lengths", "joint_angles", "
 Columns = dict[str, np.ndarray]
 Ground = tuple[np.ndarray, np.ndarray] | None
 Finish = Callable[[Columns, Ground], None]  # a prepared figure's curves of the run's columns
-TICKS_MADE = 5  # per axis while a figure is prepared: most axes of these figures draw 5 to 8, the rest made then
+TICKS_MADE = 5  # per axis when prepared: the dig cycle's axes draw 2 to 8, most 5 to 8; the rest made as drawn
 
 
 class RunFigures:
