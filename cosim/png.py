@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 from numpy.typing import NDArray
+from PIL import Image
 
 SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _RGB, _DEPTH, _UP = 2, 8, 2  # colour type, bits per sample, filter type
@@ -23,12 +24,11 @@ def _chunk(kind: bytes, data: bytes) -> bytes:
 def write_png(path: Path, pixels: NDArray[np.uint8], dpi: float, level: int = 1) -> Path:
     """pixels: rows x columns x (RGB or RGBA, the alpha dropped: an opaque figure's carries nothing)."""
     rows, columns = pixels.shape[:2]
-    rgb = pixels[:, :, :3]
+    rgb = _rgb(pixels).reshape(rows, 3 * columns)
     filtered = np.empty((rows, 3 * columns + 1), np.uint8)
     filtered[:, 0] = _UP
-    differences = filtered[:, 1:].reshape(rows, columns, 3)  # a view: the rows' bytes after their filter type
-    differences[0] = rgb[0]
-    np.subtract(rgb[1:], rgb[:-1], out=differences[1:])  # modulo 256, as the filter is defined
+    filtered[0, 1:] = rgb[0]
+    np.subtract(rgb[1:], rgb[:-1], out=filtered[1:, 1:])  # modulo 256, as the filter is defined
     per_metre = int(dpi * _INCHES_PER_METRE + 0.5)
     with open(path, "wb") as file:
         file.write(SIGNATURE)
@@ -37,3 +37,14 @@ def write_png(path: Path, pixels: NDArray[np.uint8], dpi: float, level: int = 1)
         file.write(_chunk(b"IDAT", zlib.compress(filtered, level)))
         file.write(_chunk(b"IEND", b""))
     return path
+
+
+def _rgb(pixels: NDArray[np.uint8]) -> NDArray[np.uint8]:
+    """The pixels' RGB bytes, contiguous: Pillow packs them out of RGBA in 2 ms where numpy's copy
+    of every three bytes in four took 20-27 ms, and subtracting the strided view 90 ms (a figure of
+    1920 x 768)."""
+    if pixels.shape[2] == 3:
+        return np.ascontiguousarray(pixels)
+    rows, columns = pixels.shape[:2]
+    image = Image.frombuffer("RGBA", (columns, rows), np.ascontiguousarray(pixels), "raw", "RGBA", 0, 1)
+    return np.frombuffer(image.tobytes("raw", "RGB"), np.uint8)
