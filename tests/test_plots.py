@@ -13,6 +13,7 @@ from cosim import plots
 from cosim.figure_worker import SHARES, FigureWorker
 from cosim.kinematics import default
 from cosim.planning import plan_scenario
+from cosim.png import write_png
 from cosim.project import ROOT
 from cosim.scenario import load_scenario
 
@@ -38,6 +39,20 @@ def test_envelope_keeps_every_columns_extremes_and_ends():
     assert plots.envelope(few, few ** 2, 800)[0] is few
 
 
+def test_png_holds_the_pixels_and_resolution(tmp_path: Path):
+    """What Pillow reads back from cosim.png's file: the RGB of an RGBA image (every byte value in
+    every channel and row-to-row differences of both signs, which the Up filter wraps modulo
+    256) and its resolution."""
+    rng = np.random.default_rng(3)
+    pixels = rng.integers(0, 256, size=(37, 53, 4), dtype=np.uint8)
+    pixels[5] = 255
+    pixels[6] = 0
+    read = Image.open(write_png(tmp_path / "noise.png", pixels, 120))
+    assert read.mode == "RGB" and read.size == (53, 37)
+    assert np.array_equal(np.asarray(read), pixels[:, :, :3])
+    assert read.info["dpi"] == pytest.approx((120, 120), abs=0.02)
+
+
 @pytest.fixture(scope="module")
 def run_like():
     """A plan and columns shaped like a run's (its outputs made up from the plan)."""
@@ -60,8 +75,10 @@ def run_like():
 def test_the_worker_writes_the_figures_drawn_here(run_like, tmp_path: Path):
     plan, columns = run_like
     here = plots.run_figures(columns, plan, tmp_path / "here", "test", default(), None)
-    with FigureWorker() as worker, worker.drawing(columns, plan, tmp_path / "worker", "test", None):
-        pass
+    with FigureWorker() as worker:
+        worker.prepare(plan, "test")
+        with worker.drawing(columns, tmp_path / "worker", None):
+            pass
     assert sorted(p.name for p in here) == sorted(f"{name}.png" for share in SHARES for name in share)
     for path in here:
         drawn = tmp_path / "worker" / path.name
@@ -73,6 +90,7 @@ def test_the_workers_failure_is_raised_here(run_like, tmp_path: Path):
     plan, columns = run_like
     for missing in ("mechanics.soil.force_z", "hydraulics.pump.pressure"):
         with pytest.raises((KeyError, RuntimeError), match=missing):
-            with FigureWorker() as worker, worker.drawing({k: v for k, v in columns.items() if k != missing}, plan,
-                                                          tmp_path / missing, "test", None):
-                pass
+            with FigureWorker() as worker:
+                worker.prepare(plan, "test")
+                with worker.drawing({k: v for k, v in columns.items() if k != missing}, tmp_path / missing, None):
+                    pass
