@@ -27,8 +27,13 @@ FIGURES = ["cylinder_lengths.png", "joint_angles.png", "pressures.png", "pump.pn
 
 
 def short_scenario(directory: Path) -> Path:
-    text = LEVELING.read_text().replace("time_s = 10.0", "time_s = 1.0").replace("[5500.0, 0.0, -1000.0]",
-                                                                                 "[7400.0, 0.0, -1000.0]")
+    """The leveling's first 0.1 m in 1 s, the bucket's pitch given at both key points (the optimal
+    plan's, rounded): without the pitch optimisation's imports and solve, a second less a run."""
+    text = (LEVELING.read_text().replace("time_s = 10.0", "time_s = 1.0")
+            .replace('pitch = "optimal"', 'pitch = "keypoints"')
+            .replace("tip_mm = [7500.0, 0.0, -1000.0]", "tip_mm = [7500.0, 0.0, -1000.0]\npitch_deg = -74.4")
+            .replace("tip_mm = [5500.0, 0.0, -1000.0]", "tip_mm = [7400.0, 0.0, -1000.0]\npitch_deg = -77.1"))
+    assert text.count("pitch_deg") == 2
     path = directory / "short.toml"
     path.write_text(text)
     return path
