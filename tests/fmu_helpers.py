@@ -82,6 +82,13 @@ class Memory:
             self._free(pointer)
 
 
+# FMPy's objects of freed instances of the shared unpacked FMUs, by class and FMU, each with its
+# library still loaded: a new Instance instantiates in one of them, as an importer making many
+# instances would, instead of loading the library and binding its functions again (FMPy reads
+# every function's signature: two thirds of the cost of a short test instance).
+_idle: dict[tuple[type, str], list[FMU2Slave | FMU2Model]] = {}
+
+
 class Instance:
     """One FMU instance (CS or ME) through FMPy's low-level classes, with the FMU's log messages
     kept in `log` as (status, category, message) and variables addressed by name."""
@@ -94,8 +101,14 @@ class Instance:
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.log: list[tuple[str, str, str]] = []
         cls = FMU2Slave if kind == "CS" else FMU2Model
-        self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=str(unzip_directory or extracted(name)),
-                       modelIdentifier=name, instanceName=instance_name)
+        self._idle_key = None if unzip_directory is not None else (cls, name)
+        idle = _idle.get(self._idle_key, []) if self._idle_key else []
+        if idle:
+            self.fmu = idle.pop()
+            self.fmu.guid, self.fmu.instanceName = guid or self.md.guid, instance_name
+        else:
+            self.fmu = cls(guid=guid or self.md.guid, unzipDirectory=str(unzip_directory or extracted(name)),
+                           modelIdentifier=name, instanceName=instance_name)
         self.memory = memory
         self.callbacks = self._callbacks()
         self.fmu.instantiate(callbacks=self.callbacks, loggingOn=logging_on)
@@ -156,7 +169,14 @@ class Instance:
         return "\n".join(m for s, _, m in self.log if s in ("ERROR", "DISCARD"))
 
     def free(self) -> None:
-        self.fmu.freeInstance()
+        """fmi2FreeInstance; the library stays loaded for the next Instance of the shared FMU."""
+        if self._idle_key is None:
+            self.fmu.freeInstance()
+            return
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+        self.fmu.component = None
+        _idle.setdefault(self._idle_key, []).append(self.fmu)
+        self._idle_key = None  # a second free() frees nothing more than FMPy's would
 
 
 def fails(call, *args) -> int:
