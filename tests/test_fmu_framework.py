@@ -172,13 +172,16 @@ def test_guid_is_the_hash_of_the_description(name):
 
 
 def compile_sources(name: str, target: Path) -> Path:
-    """gcc on sources/ alone, with the files the XML's SourceFiles lists (flat include directory)."""
+    """gcc on sources/ alone, with the files the XML's SourceFiles lists (flat include directory),
+    linked with no symbol left undefined (a source missing from the list fails here). Without
+    optimisation, a third of the time of -O2: the warnings that need the optimiser's analyses
+    are the build's, which compiles these same files at -O3 with -Werror (fmus/CMakeLists.txt)."""
     sources = extracted(name) / "sources"
     listed = [f.get("name") for f in xml_root(name).find("CoSimulation").find("SourceFiles")]
     library = target / f"{name}.so"
-    run = subprocess.run(["gcc", "-std=c99", "-O2", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
+    run = subprocess.run(["gcc", "-std=c99", "-O0", "-shared", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra",
                           "-Werror", "-pedantic", f"-I{sources}", *(str(sources / f) for f in listed), "-lm",
-                          "-o", str(library)], capture_output=True, text=True)
+                          "-Wl,--no-undefined", "-o", str(library)], capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     return library
 
