@@ -40,6 +40,25 @@ def short_leveling():
     return plan_path(dataclasses.replace(scenario.plan, keypoints=points), str(LEVELING), kin.default())
 
 
+@pytest.fixture(scope="module")
+def still(short_leveling):
+    """The plan's first pose held for 1 s (a line of 1 nm): planned once for the module, as the
+    pitch optimisation costs more than a short run."""
+    start = short_leveling.tip[0, :3]
+    scenario = load_scenario(LEVELING)
+    points = (KeyPoint(0.0, start, None), KeyPoint(1.0, start + 1e-9, None))
+    return plan_path(dataclasses.replace(scenario.plan, keypoints=points), "still", kin.default())
+
+
+@pytest.fixture(scope="module")
+def first_steps(short_leveling):
+    """The leveling line's first 45 mm in 0.3 s, planned once for the module."""
+    start = short_leveling.tip[0, :3]
+    scenario = load_scenario(LEVELING)
+    points = (KeyPoint(0.0, start, None), KeyPoint(0.3, start + np.array([-0.045, 0.0, 0.0]), None))
+    return plan_path(dataclasses.replace(scenario.plan, keypoints=points), "0.3 seconds", kin.default())
+
+
 def run(system, plan, settings=Settings(), parameters=None):
     simulation = CoSimulation(system, plan, settings, {**NO_SOIL, **(parameters or {})})
     try:
@@ -55,17 +74,14 @@ def tip(result) -> np.ndarray:
 @pytest.mark.parametrize("changes", [{}, {"mechanics.boom.mass": 2275.0}, {"boom.bore": 0.13},
                                      {"mechanics.initial.payload": 900.0}, {"tank.pressure": 3e5, "arm.rod": 0.08}],
                          ids=["defaults", "boom 30 % heavier", "boom bore 130 mm", "payload 900 kg", "tank 3 bar, arm rod"])
-def test_initialisation_without_transient(system, short_leveling, changes):
+def test_initialisation_without_transient(system, short_leveling, still, changes):
     """Started at the plan's first pose with the start the FMUs compute for it (the mechanics' holding
-    forces, the hydraulics' pressures that give them), and told to stay there for 2 s, the tip moves
-    by under 2 mm in the first second, also with the machine changed."""
+    forces, the hydraulics' pressures that give them), and told to stay there, the tip moves by
+    under 2 mm in the first second, also with the machine changed."""
     start = short_leveling.tip[0, :3]
-    scenario = load_scenario(LEVELING)
-    points = (KeyPoint(0.0, start, None), KeyPoint(2.0, start + 1e-9, None))
-    still = plan_path(dataclasses.replace(scenario.plan, keypoints=points), "still", kin.default())
     result = run(system, still, parameters=changes)
-    first_second = result.time <= 1.0
-    drift = np.linalg.norm(tip(result)[first_second] - tip(result)[0], axis=1)
+    assert result.time[-1] == pytest.approx(1.0)
+    drift = np.linalg.norm(tip(result) - tip(result)[0], axis=1)
     assert np.max(drift) < 2e-3
     assert np.linalg.norm(tip(result)[0] - start) < 1e-9
 
@@ -231,13 +247,13 @@ def plain_loop(simulation: CoSimulation, algorithm: str, extrapolation: bool,
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("extrapolation, interpolation", [(False, False), (True, False), (False, True)],
                          ids=["held", "extrapolated", "derivatives"])
-def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, extrapolation, interpolation):
-    """The master's step loop (in C) ends 1 s of the leveling in exactly the state that the same
-    scheme written out with FMPy's list calls reaches, to the last bit."""
-    start = short_leveling.tip[0, :3]
-    scenario = load_scenario(LEVELING)
-    points = (KeyPoint(0.0, start, None), KeyPoint(1.0, start + np.array([-0.15, 0.0, 0.0]), None))
-    plan = plan_path(dataclasses.replace(scenario.plan, keypoints=points), "one second", kin.default())
+def test_step_loop_makes_the_plain_exchanges(system, first_steps, algorithm, extrapolation, interpolation):
+    """The master's step loop (in C) ends 0.3 s of the leveling in exactly the state that the same
+    scheme written out with FMPy's list calls reaches, to the last bit: 300 macro steps, 30 of
+    them the controller's samples, each exchange made the same way in every step (the plain loop
+    in Python is what costs: over a second of the leveling it took 2.6 times as long, and met no
+    other exchange)."""
+    plan = first_steps
     settings = Settings(algorithm=algorithm, extrapolation=extrapolation,
                         interpolation="derivatives" if interpolation else "none")
     master = run(system, plan, settings)
@@ -246,7 +262,7 @@ def test_step_loop_makes_the_plain_exchanges(system, short_leveling, algorithm, 
         plain = plain_loop(simulation, algorithm, extrapolation, interpolation)
     finally:
         simulation.free()
-    assert master.time[-1] == pytest.approx(1.0)
+    assert master.time[-1] == pytest.approx(0.3)
     assert plain["mechanics.tip.x"] != master.columns["mechanics.tip.x"][0]  # it moved
     different = {name: (plain[name], column[-1]) for name, column in master.columns.items() if plain[name] != column[-1]}
     assert not different
