@@ -33,6 +33,12 @@ def archive(tmp_path_factory) -> Path:
     return target
 
 
+@pytest.fixture(scope="module")
+def leveling_plan():
+    """The leveling's plan, made once for the module (its pitch optimisation: a second or two)."""
+    return plan_scenario(load_scenario(LEVELING))
+
+
 def test_the_archive_holds_the_system(archive: Path):
     """Four FMUs under resources/, every connection, the system parameters as connected parameter
     connectors, units, and the experiment with its step; valid against FMPy's SSP 1.0 schemas."""
@@ -60,7 +66,7 @@ def test_the_archive_holds_the_system(archive: Path):
     assert float(run.get("macroStep")) == 1e-3 and run.get("algorithm") == "gauss-seidel"
 
 
-def test_the_parameter_values_carry_the_scenario_and_its_start(archive: Path):
+def test_the_parameter_values_carry_the_scenario_and_its_start(archive: Path, leveling_plan):
     """The .ssv: the system parameters once, the scenario's own values, the plan's first pose and
     the start the FMUs computed for it (the holding forces, the connected inputs' initial values),
     as the project's own initialization has them."""
@@ -72,7 +78,7 @@ def test_the_parameter_values_carry_the_scenario_and_its_start(archive: Path):
     scenario = load_scenario(LEVELING)
     for name, value in scenario.parameters.items():
         assert float(values[name].value) == value
-    simulation = CoSimulation(system, plan_scenario(scenario), Settings(), scenario.parameters)
+    simulation = CoSimulation(system, leveling_plan, Settings(), scenario.parameters)
     try:
         for (component, variable), value in simulation.connected_start.items():
             assert float(values[f"{component}.{variable}"].value) == value, f"{component}.{variable}"
@@ -87,11 +93,11 @@ def test_the_parameter_values_carry_the_scenario_and_its_start(archive: Path):
     assert "boom.bore" not in resolved
 
 
-def test_fmpy_runs_the_exported_leveling(archive: Path):
+def test_fmpy_runs_the_exported_leveling(archive: Path, leveling_plan):
     """FMPy's own SSP master (its Jacobi loop at 1 ms, the parameter values from the archive)
     runs the leveling to its end, the tip within 3 mm of `excavator run`'s Jacobi co-simulation."""
     scenario = load_scenario(LEVELING)
-    plan = plan_scenario(scenario)
+    plan = leveling_plan
     step = 1e-3
     fmpy = simulate_ssp(str(archive), stop_time=10.0, step_size=step, parameter_set=fmpy_parameter_set(archive))
     ours_simulation = CoSimulation(load_system(), plan, Settings(algorithm="jacobi"), scenario.parameters)
