@@ -225,16 +225,25 @@ def run_me_reference(run: Run, rtol: float = 1e-10) -> np.ndarray:
     held = {"t": 0.0, "dt": 1.0, "length": run.lengths[0], "velocity": run.velocities[0]}
     c_double_p = ctypes.POINTER(ctypes.c_double)
     derivatives = np.empty(n)
+    lengths = np.empty(len(length_vr))
+    # the right-hand side calls the FMU's functions themselves, as FMPy binds them, with arrays made
+    # once: FMPy's wrappers (a list and a ctypes array per call) were two thirds of a run's time
+    component, dll = model.component, model.dll
+    set_time, set_states, set_real, get_derivatives = (dll.fmi2SetTime, dll.fmi2SetContinuousStates,
+                                                       dll.fmi2SetReal, dll.fmi2GetDerivatives)
+    length_refs = (ctypes.c_uint * len(length_vr))(*length_vr)
+    lengths_p, derivatives_p = lengths.ctypes.data_as(c_double_p), derivatives.ctypes.data_as(c_double_p)
 
     # Each macro step in its own time tau = (t - t_k) / (t_k+1 - t_k) in [0, 1]: scikits.odes
     # 2.7.0 keeps tstop in single precision, which near t = 1 s would end a step up to 6e-8 s
     # early or late (16 Pa on a pressure rising at 250 bar/s); tstop = 1.0 is exact.
     def rhs(tau, y, ydot):
         t = held["t"] + tau * held["dt"]
-        model.setTime(t)
-        model.setContinuousStates(np.ascontiguousarray(y).ctypes.data_as(c_double_p), n)
-        model.setReal(length_vr, list(held["length"] + held["velocity"] * (t - held["t"])))
-        model.getDerivatives(derivatives.ctypes.data_as(c_double_p), n)
+        np.add(held["length"], held["velocity"] * (t - held["t"]), out=lengths)
+        status = (set_time(component, t), set_states(component, np.ascontiguousarray(y).ctypes.data_as(c_double_p), n),
+                  set_real(component, length_refs, len(length_refs), lengths_p),
+                  get_derivatives(component, derivatives_p, n))
+        assert max(status) <= 1, status  # fmi2OK or fmi2Warning from every call, as FMPy checks
         ydot[:] = held["dt"] * derivatives
 
     solver = ode("cvode", rhs, old_api=False, rtol=rtol, atol=atol, max_steps=500000)
