@@ -29,6 +29,8 @@ SHORT_LEVELING = """
 [scenario]
 name = "short_leveling"
 description = "the leveling's first 1.5 s: the same machine and controller, a shorter line"
+# the bucket's pitch given at the key points (the optimal plan's, rounded): a process that plans
+# it needs neither CasADi's and SciPy's imports nor the optimisation, a second or more
 
 [run]
 macro_step_s = 0.001
@@ -46,15 +48,17 @@ output_interval_s = 0.01
 [plan]
 sample_time_s = 0.01
 tele_length_mm = 2200.0
-pitch = "optimal"
+pitch = "keypoints"
 
 [[plan.keypoints]]
 time_s = 0.0
 tip_mm = [7500.0, 0.0, -1000.0]
+pitch_deg = -74.4
 
 [[plan.keypoints]]
 time_s = 1.5
 tip_mm = [7350.0, 0.0, -1000.0]
+pitch_deg = -78.6
 """
 # each value in its declared range, but the initial payload above the capacity: the mechanics refuses
 FAILING = {"mechanics.payload.capacity": 50.0, "mechanics.initial.payload": 100.0}
