@@ -80,7 +80,7 @@ def _main(argv: list[str] | None) -> int:
 
 
 def _plan(scenario_file: Path, out: Path | None) -> int:
-    from . import planning, plots
+    from . import planning
     from .machine import ACTUATORS
     from .kinematics import default
     from .results import output_directory, write_csv, write_json
@@ -92,6 +92,8 @@ def _plan(scenario_file: Path, out: Path | None) -> int:
     plan = planning.plan_scenario(scenario, kin)
     target = out or ROOT / "results" / f"{scenario.name}-plan"
     columns = plan.columns()
+    from . import plots  # matplotlib's import: once there is a plan to draw, not for a scenario refused
+
     with output_directory(target) as staging:
         write_csv(staging / "plan.csv", columns)
         write_json(staging / "plan.json", {
