@@ -8,12 +8,13 @@ from __future__ import annotations
 import pytest
 
 # by their longest test or module fixture, as measured with --durations (FMPy's SSP master over
-# the whole leveling; the figure worker; `excavator sweep` on a local cluster; the reference run
-# through the CLI; the sweep and plan commands; the CVODE reference of the hydraulics; the fuzzer's
-# shrinking; `excavator run` itself; the interrupted runs; the sweep reports' figures)
-LONGEST_FIRST = ("test_ssp.py", "test_plots.py", "test_sweep_engine.py", "test_monolithic.py", "test_cli.py",
-                 "test_hydraulics_reference.py", "test_fmi_fuzz.py", "test_master.py", "test_cli_interrupted.py",
-                 "test_sweep_report.py")
+# the whole leveling; wine's prefix and runs; the figure worker; `excavator sweep` on a local
+# cluster; the reference run through the CLI; the sweep and plan commands; the CVODE reference of
+# the hydraulics; the fuzzer's shrinking; `excavator run` itself; the interrupted runs; the sweep
+# reports' figures; `excavator run --fmi 3`)
+LONGEST_FIRST = ("test_ssp.py", "test_win64.py", "test_plots.py", "test_sweep_engine.py", "test_monolithic.py",
+                 "test_cli.py", "test_hydraulics_reference.py", "test_fmi_fuzz.py", "test_master.py",
+                 "test_cli_interrupted.py", "test_sweep_report.py", "test_fmi3.py")
 
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
