@@ -178,6 +178,17 @@ def _wait(condition, timeout: float, what: str) -> None:
         time.sleep(0.05)
 
 
+def _ran_on(database: Path, pid: int) -> bool:
+    """Whether the worker process pid has stored a run yet."""
+    if not database.exists():
+        return False
+    with sqlite3.connect(database, timeout=10) as connection:
+        try:
+            return connection.execute("SELECT COUNT(*) FROM runs WHERE worker LIKE ?", (f"%:{pid}",)).fetchone()[0] > 0
+        except sqlite3.OperationalError:  # the table is not made yet
+            return False
+
+
 def _count(database: Path) -> int:
     if not database.exists():
         return 0
@@ -236,7 +247,10 @@ def test_a_lost_worker_loses_no_run(scenario, bundle, tmp_path, dask_cluster):
 
     # a daemon thread: a sweep that never ends fails the test, and the fixture's kill ends the thread
     threading.Thread(target=target, daemon=True).start()
-    _wait(lambda: _count(out / DATABASE) >= 4 or sweep.done(), 120, "four runs")
+    # four runs stored, one of them by the worker to be killed (the other may take the first ones
+    # while it starts: seen with the other test process busy)
+    _wait(lambda: (_count(out / DATABASE) >= 4 and _ran_on(out / DATABASE, workers[0].pid)) or sweep.done(), 120,
+          "four runs, one by the first worker")
     assert not sweep.done(), "the sweep finished before a worker could be killed"
     os.kill(workers[0].pid, signal.SIGKILL)
     sweep.result(timeout=240)
