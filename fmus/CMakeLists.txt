@@ -85,6 +85,42 @@ set(FMU_FRAMEWORK_HEADERS
     ${FMU_COMMON_DIR}/fmi2/fmi2Functions.h ${FMU_COMMON_DIR}/fmi2/fmi2FunctionTypes.h
     ${FMU_COMMON_DIR}/fmi2/fmi2TypesPlatform.h)
 
+# package_fmu(FMU <.fmu> STAGE <dir> DESCRIPTION <modelDescription.xml> TARGET <binary target>
+#             PLATFORM <folder> [WINDOWS_DLL <dll> WINDOWS_PLATFORM <folder>] [SOURCES <files>]
+#             DOCUMENTATION <index.html> RESOURCES <describe's resources dir>)
+# The command that stages an FMU's tree (its binaries under binaries/<platform>, sources/ when
+# given) and zips it (fmu_package.cmake): add_fmu's for both FMI versions.
+function(package_fmu)
+    cmake_parse_arguments(P "" "FMU;STAGE;DESCRIPTION;TARGET;PLATFORM;WINDOWS_DLL;WINDOWS_PLATFORM;DOCUMENTATION;RESOURCES"
+                          "SOURCES" ${ARGN})
+    get_filename_component(directory ${P_FMU} DIRECTORY)
+    get_target_property(name ${P_TARGET} OUTPUT_NAME)
+    set(optional "")
+    if(P_WINDOWS_DLL)
+        list(APPEND optional COMMAND ${CMAKE_COMMAND} -E make_directory ${P_STAGE}/binaries/${P_WINDOWS_PLATFORM}
+                             COMMAND ${CMAKE_COMMAND} -E copy ${P_WINDOWS_DLL}
+                                     ${P_STAGE}/binaries/${P_WINDOWS_PLATFORM}/${name}.dll)
+    endif()
+    if(P_SOURCES)
+        list(APPEND optional COMMAND ${CMAKE_COMMAND} -E make_directory ${P_STAGE}/sources
+                             COMMAND ${CMAKE_COMMAND} -E copy ${P_SOURCES} ${P_STAGE}/sources/)
+    endif()
+    add_custom_command(
+        OUTPUT ${P_FMU}
+        COMMAND ${CMAKE_COMMAND} -E rm -rf ${P_STAGE}
+        COMMAND ${CMAKE_COMMAND} -E make_directory ${P_STAGE}/binaries/${P_PLATFORM} ${P_STAGE}/documentation
+                ${directory}
+        COMMAND ${CMAKE_COMMAND} -E copy ${P_DESCRIPTION} ${P_STAGE}/modelDescription.xml
+        COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${P_TARGET}> ${P_STAGE}/binaries/${P_PLATFORM}/${name}.so
+        ${optional}
+        COMMAND ${CMAKE_COMMAND} -E copy ${P_DOCUMENTATION} ${P_STAGE}/documentation/
+        COMMAND ${CMAKE_COMMAND} -DSTAGE=${P_STAGE} -DRESOURCES=${P_RESOURCES} -DFMU=${P_FMU}
+                -P ${FMU_COMMON_DIR}/fmu_package.cmake
+        DEPENDS ${P_TARGET} ${P_DESCRIPTION} ${P_DOCUMENTATION} ${P_SOURCES} ${FMU_COMMON_DIR}/fmu_package.cmake
+                ${P_WINDOWS_DLL}
+        COMMENT "Packaging ${P_FMU}")
+endfunction()
+
 function(add_fmu)
     cmake_parse_arguments(FMU "" "NAME;OUTPUT_DIRECTORY" "SOURCES;LIBRARIES" ${ARGN})
     if(NOT FMU_OUTPUT_DIRECTORY)
@@ -141,10 +177,10 @@ function(add_fmu)
     set_target_properties(${FMU_NAME} PROPERTIES PREFIX "" OUTPUT_NAME ${FMU_NAME}
                                                  LIBRARY_OUTPUT_DIRECTORY ${work}/lib)
 
-    # the win64 DLL: the same compiled sources, with the same include directories (those of the
-    # framework, of the generated headers and of each source)
-    set(win64_commands "")
+    # the win64 DLLs (both FMI versions): the same compiled sources, with the same include
+    # directories (those of the framework, of the generated headers and of each source)
     set(win64_dll "")
+    set(win64_dll3 "")
     if(FMU_WIN64)
         set(includes ${FMU_COMMON_DIR} ${FMU_COMMON_DIR}/fmi2 ${GENERATED_DIR} ${work})
         foreach(source ${compiled})
@@ -156,27 +192,14 @@ function(add_fmu)
                      "win64_fmu(${FMU_NAME} SOURCES ${compiled} INCLUDES ${includes})"
                      "win64_fmu(${FMU_NAME} FMI3 SOURCES ${compiled} ${FMU_COMMON_DIR}/fmu_fmi3.c INCLUDES ${includes} ${FMU_COMMON_DIR}/fmi3)")
         set_property(GLOBAL APPEND PROPERTY WIN64_FMU_NAMES ${FMU_NAME})
-        set(win64_dll ${WIN64_BINARY_DIR}/dll/${FMU_NAME}.dll)
-        set(win64_commands COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/win64
-                           COMMAND ${CMAKE_COMMAND} -E copy ${win64_dll} ${stage}/binaries/win64/${FMU_NAME}.dll)
+        set(win64_dll WINDOWS_DLL ${WIN64_BINARY_DIR}/dll/${FMU_NAME}.dll WINDOWS_PLATFORM win64)
+        set(win64_dll3 WINDOWS_DLL ${WIN64_BINARY_DIR}/dll_fmi3/${FMU_NAME}.dll WINDOWS_PLATFORM x86_64-windows)
     endif()
 
     set(fmu ${FMU_OUTPUT_DIRECTORY}/${FMU_NAME}.fmu)
-    add_custom_command(
-        OUTPUT ${fmu}
-        COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage}
-        COMMAND ${CMAKE_COMMAND} -E make_directory ${stage}/binaries/linux64 ${stage}/sources
-                ${stage}/documentation ${FMU_OUTPUT_DIRECTORY}
-        COMMAND ${CMAKE_COMMAND} -E copy ${work}/modelDescription.xml ${stage}/
-        COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}> ${stage}/binaries/linux64/${FMU_NAME}.so
-        ${win64_commands}
-        COMMAND ${CMAKE_COMMAND} -E copy ${shipped} ${stage}/sources/
-        COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage}/documentation/
-        COMMAND ${CMAKE_COMMAND} -DSTAGE=${stage} -DRESOURCES=${work}/resources -DFMU=${fmu}
-                -P ${FMU_COMMON_DIR}/fmu_package.cmake
-        DEPENDS ${FMU_NAME} ${work}/modelDescription.xml ${work}/index.html ${shipped}
-                ${FMU_COMMON_DIR}/fmu_package.cmake ${win64_dll}
-        COMMENT "Packaging ${fmu}")
+    package_fmu(FMU ${fmu} STAGE ${stage} DESCRIPTION ${work}/modelDescription.xml TARGET ${FMU_NAME}
+                PLATFORM linux64 ${win64_dll} SOURCES ${shipped} DOCUMENTATION ${work}/index.html
+                RESOURCES ${work}/resources)
     add_custom_target(${FMU_NAME}_fmu ALL DEPENDS ${fmu})
     if(FMU_WIN64)
         add_dependencies(${FMU_NAME}_fmu win64_binaries)
@@ -195,28 +218,9 @@ function(add_fmu)
     set_target_properties(${FMU_NAME}_fmi3 PROPERTIES PREFIX "" OUTPUT_NAME ${FMU_NAME}
                                                       LIBRARY_OUTPUT_DIRECTORY ${work}/lib_fmi3)
     set(fmu3 ${FMU_OUTPUT_DIRECTORY}/fmi3/${FMU_NAME}.fmu)
-    set(stage3 ${work}/stage_fmi3)
-    set(win64_commands3 "")
-    set(win64_dll3 "")
-    if(FMU_WIN64)
-        set(win64_dll3 ${WIN64_BINARY_DIR}/dll_fmi3/${FMU_NAME}.dll)
-        set(win64_commands3 COMMAND ${CMAKE_COMMAND} -E make_directory ${stage3}/binaries/x86_64-windows
-                            COMMAND ${CMAKE_COMMAND} -E copy ${win64_dll3} ${stage3}/binaries/x86_64-windows/${FMU_NAME}.dll)
-    endif()
-    add_custom_command(
-        OUTPUT ${fmu3}
-        COMMAND ${CMAKE_COMMAND} -E rm -rf ${stage3}
-        COMMAND ${CMAKE_COMMAND} -E make_directory ${stage3}/binaries/x86_64-linux ${stage3}/documentation
-                ${FMU_OUTPUT_DIRECTORY}/fmi3
-        COMMAND ${CMAKE_COMMAND} -E copy ${work}/fmi3/modelDescription.xml ${stage3}/
-        COMMAND ${CMAKE_COMMAND} -E copy $<TARGET_FILE:${FMU_NAME}_fmi3> ${stage3}/binaries/x86_64-linux/${FMU_NAME}.so
-        ${win64_commands3}
-        COMMAND ${CMAKE_COMMAND} -E copy ${work}/index.html ${stage3}/documentation/
-        COMMAND ${CMAKE_COMMAND} -DSTAGE=${stage3} -DRESOURCES=${work}/resources -DFMU=${fmu3}
-                -P ${FMU_COMMON_DIR}/fmu_package.cmake
-        DEPENDS ${FMU_NAME}_fmi3 ${work}/fmi3/modelDescription.xml ${work}/index.html
-                ${FMU_COMMON_DIR}/fmu_package.cmake ${win64_dll3}
-        COMMENT "Packaging ${fmu3}")
+    package_fmu(FMU ${fmu3} STAGE ${work}/stage_fmi3 DESCRIPTION ${work}/fmi3/modelDescription.xml
+                TARGET ${FMU_NAME}_fmi3 PLATFORM x86_64-linux ${win64_dll3} DOCUMENTATION ${work}/index.html
+                RESOURCES ${work}/resources)
     add_custom_target(${FMU_NAME}_fmu3 ALL DEPENDS ${fmu3})
     if(FMU_WIN64)
         add_dependencies(${FMU_NAME}_fmu3 win64_binaries)
