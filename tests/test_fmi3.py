@@ -70,7 +70,7 @@ def test_fmpy_validates_the_fmi3_fmu_and_its_token_is_the_fmi2_guid(name):
     assert {v.name for v in description.modelVariables} == fmi2_names | {"time"}
 
 
-def test_the_binary_exports_the_whole_fmi3_api_and_nothing_else():
+def test_the_binary_exports_the_whole_fmi3_api_and_nothing_else(tmp_path):
     header = (ROOT / "fmus" / "common" / "fmi3" / "fmi3Functions.h").read_text()
     api = {line.split()[1].rstrip(";") for line in header.splitlines()
            if line.strip().startswith("FMI3_Export fmi3") and "TYPE" in line}
@@ -78,11 +78,10 @@ def test_the_binary_exports_the_whole_fmi3_api_and_nothing_else():
     for name in FMUS:
         with zipfile.ZipFile(fmi3(name)) as archive:
             binary = archive.read(f"binaries/x86_64-linux/{name}.so")
-        path = build_dir() / f"{name}_fmi3_exports.so"
+        path = tmp_path / f"{name}.so"
         path.write_bytes(binary)
         symbols = subprocess.run(["nm", "-D", "--defined-only", str(path)], capture_output=True, text=True,
                                  check=True).stdout
-        path.unlink()
         exported = {line.split()[-1] for line in symbols.splitlines() if line.split()[1] in "TtWi"}
         assert exported == api and len(api) > 70, sorted(exported ^ api)
 
