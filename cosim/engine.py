@@ -24,8 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
-from fmpy import extract
-
 from .planning import Plan, plan_scenario
 from .run import simulate, summary
 from .scenario import Scenario, load_scenario
@@ -120,7 +118,7 @@ class Prepared:
         if key not in self._unpacked:
             target = self.root / "unpacked" / (component.name if plan_period is None
                                                 else f"{component.name}@{plan_period:.9g}")
-            directory = Path(extract(str(component.source), target))
+            directory = component.unpack(target)
             if write_plan is not None:
                 write_plan(directory)
             self._unpacked[key] = directory

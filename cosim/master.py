@@ -35,7 +35,6 @@ from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
-from fmpy import extract
 from numpy.typing import NDArray
 
 from .coupling import StepLoop
@@ -391,7 +390,7 @@ class CoSimulation:
             period = self.sample_multiple * self.settings.macro_step
             return unpacked.directory(component, period if is_plan else None,
                                       (lambda directory: self._write_plan(component, directory)) if is_plan else None)
-        directory = Path(extract(str(component.source), Path(self._unpacked.name) / component.name))
+        directory = component.unpack(Path(self._unpacked.name) / component.name)
         if is_plan:
             self._write_plan(component, directory)
         return directory

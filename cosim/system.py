@@ -9,7 +9,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Mapping
 
-from fmpy import read_model_description
+from fmpy import extract, platform, platform_tuple, read_model_description
 
 from .project import ROOT
 from .schema import Checker, InputError, Table, TableList, Text, TextList
@@ -54,6 +54,14 @@ class Component:
 
     def real_outputs(self) -> list[str]:
         return [v.name for v in self.description.modelVariables if v.causality == "output" and v.type in REAL_TYPES]
+
+    def unpack(self, directory: Path) -> Path:
+        """The FMU unpacked into directory with what running it here takes: its model description,
+        its binary for this platform and its resources (not its sources, documentation and other
+        platforms' binaries: a third of the time to unpack all of them)."""
+        binaries = f"binaries/{platform_tuple if self.description.fmiVersion.startswith('3') else platform}/"
+        return Path(extract(str(self.source), directory,
+                            include=lambda name: name == "modelDescription.xml" or name.startswith((binaries, "resources/"))))
 
 
 @dataclass(frozen=True)
