@@ -112,6 +112,45 @@ class Settings:
     interpolation: str = "none"  # "derivatives": the coupled inputs ramp over the step (module docstring)
 
 
+def ramped(system: System, settings: Settings, source: str) -> bool:
+    """Whether a link's values ramp over the step (interpolation): its source is coupled too."""
+    return settings.interpolation == "derivatives" and source in system.coupled
+
+
+def lagging(system: System, source: str, target: str, jacobi: bool) -> bool:
+    """Whether a link's values are older than its target's step, which is where extrapolation
+    applies: a coupled component's outputs both ways for Jacobi; for Gauss-Seidel those of a
+    component that steps after its target (the others' are new, and the sampled components'
+    are held between samples)."""
+    order = system.coupled
+    return source in order and (jacobi or order.index(source) > order.index(target))
+
+
+def check_interpolation(system: System, settings: Settings) -> None:
+    """With interpolation, every coupled component that takes a ramped input must interpolate
+    its inputs, and every one that gives one its output derivatives (their model descriptions:
+    checked before anything is planned, unpacked or instantiated)."""
+    if settings.interpolation == "none":
+        return
+    links = dict.fromkeys((c.start_component, c.end_component) for c in system.connections if not c.at_initialization)
+    for name in system.coupled:
+        for source_name, target_name in (link for link in links if link[1] == name):
+            if not ramped(system, settings, source_name):
+                continue
+            source, target = system.component(source_name).description, system.component(target_name).description
+            if target.fmiVersion.startswith("3"):
+                raise ParameterError(f"interpolation = \"derivatives\": {target_name} is an FMI 3.0 FMU, "
+                                     "and FMI 3.0 has no input derivatives: set [run] interpolation = \"none\" "
+                                     "(held inputs) or extrapolation = \"linear\" in the scenario")
+            if not target.coSimulation.canInterpolateInputs:
+                raise ParameterError(f"interpolation = \"derivatives\": {target_name} cannot interpolate "
+                                     "its inputs (canInterpolateInputs=\"false\")")
+            if (settings.algorithm == "jacobi" or lagging(system, source_name, target_name, False)) and \
+                    (source.coSimulation.maxOutputDerivativeOrder or 0) < 1:
+                raise ParameterError(f"interpolation = \"derivatives\": {source_name} gives no output "
+                                     "derivatives (maxOutputDerivativeOrder=\"0\")")
+
+
 class UnpackedFMUs(Protocol):
     """Directories of FMUs unpacked ahead of a simulation and reused by it (cosim.engine keeps one
     set per worker process). The plan component's directory must hold resources/plan.csv written
@@ -347,6 +386,8 @@ class CoSimulation:
             raise ValueError(f"interpolation {settings.interpolation!r} is not one of {', '.join(INTERPOLATIONS)}")
         if settings.interpolation != "none" and settings.extrapolation:
             raise ValueError("interpolation = \"derivatives\" and extrapolation exclude each other: choose one")
+        if not self.model_exchange:
+            check_interpolation(system, settings)
         self.system, self.plan, self.settings = system, plan, settings
         self.parameters = resolve_parameters(system, parameters or {})  # per component, as set
         self.initial_pose: dict[str, dict[str, float]] = collections.defaultdict(dict)  # from the plan
@@ -367,7 +408,6 @@ class CoSimulation:
                                                   self.model_exchange and c.name in system.coupled)
             self._initialize()
             self._links = self._make_links()
-            self._check_interpolation()
         except BaseException:
             self.free()
             raise
@@ -433,32 +473,8 @@ class CoSimulation:
         raise RuntimeError(f"{self.system.path}: the initialization does not settle: connections keep changing "
                            "values (an algebraic loop at initialization?)")
 
-    def _check_interpolation(self) -> None:
-        """With interpolation, every coupled component that takes a ramped input must interpolate
-        its inputs, and every one that gives one its output derivatives (its model description)."""
-        if self.settings.interpolation == "none" or self.model_exchange:
-            return
-        for name in self.system.coupled:
-            for link in self._links[name]:
-                if not self._ramped(link):
-                    continue
-                source = link.source.description.coSimulation
-                target = link.target.description.coSimulation
-                if link.target.description.fmiVersion.startswith("3"):
-                    raise ParameterError(f"interpolation = \"derivatives\": {link.target.name} is an FMI 3.0 FMU, "
-                                         "and FMI 3.0 has no input derivatives: set [run] interpolation = \"none\" "
-                                         "(held inputs) or extrapolation = \"linear\" in the scenario")
-                if not target.canInterpolateInputs:
-                    raise ParameterError(f"interpolation = \"derivatives\": {link.target.name} cannot interpolate "
-                                         "its inputs (canInterpolateInputs=\"false\")")
-                if (self.settings.algorithm == "jacobi" or self._lagging(link, False)) and \
-                        (source.maxOutputDerivativeOrder or 0) < 1:
-                    raise ParameterError(f"interpolation = \"derivatives\": {link.source.name} gives no output "
-                                         "derivatives (maxOutputDerivativeOrder=\"0\")")
-
     def _ramped(self, link: Link) -> bool:
-        """Whether the link's values ramp over the step (interpolation): its source is coupled too."""
-        return self.settings.interpolation == "derivatives" and link.source.name in self.system.coupled
+        return ramped(self.system, self.settings, link.source.name)
 
     def _make_links(self) -> dict[str, list[Link]]:
         """Per target component, its run-time inputs grouped by source component."""
@@ -517,13 +533,7 @@ class CoSimulation:
                          self.parameters, cpu_time=cpu)
 
     def _lagging(self, link: Link, jacobi: bool) -> bool:
-        """Whether the link's values are older than its target's step, which is where extrapolation
-        applies: a coupled component's outputs both ways for Jacobi; for Gauss-Seidel those of a
-        component that steps after its target (the others' are new, and the sampled components'
-        are held between samples)."""
-        order = self.system.coupled
-        source = link.source.name
-        return source in order and (jacobi or order.index(source) > order.index(link.target.name))
+        return lagging(self.system, link.source.name, link.target.name, jacobi)
 
     def _interface_energy(self, history: NDArray[np.float64], slopes: NDArray[np.float64] | None,
                           names: list[str], jacobi: bool, extrapolate: bool, h: float) -> float:

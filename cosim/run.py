@@ -13,8 +13,8 @@ import numpy as np
 from . import __version__
 from .figure_worker import FigureWorker
 from .machine import ACTUATORS, load_machine
-from .master import (CoSimulation, ParameterError, RunResult, Settings, UnpackedFMUs, console_progress,
-                     resolve_parameters)
+from .master import (CoSimulation, ParameterError, RunResult, Settings, UnpackedFMUs, check_interpolation,
+                     console_progress, resolve_parameters)
 from .monolithic import ALGORITHM, Monolithic
 from .planning import Plan, plan_scenario
 from .reference import coupling_error, pressure_difference, tip_distance
@@ -156,13 +156,19 @@ def summary(scenario: Scenario, plan: Plan, system: System, result: RunResult, p
     }
 
 
+def run_settings(scenario: Scenario) -> Settings:
+    """The co-simulation's settings as the scenario's [run] table gives them."""
+    run = scenario.run
+    return Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance,
+                    run.interpolation)
+
+
 def simulate(scenario: Scenario, plan: Plan, system: System, parameters: dict[str, float],
              progress: Callable[[float], None] | None = None, unpacked: UnpackedFMUs | None = None) -> RunResult:
     """Co-simulate the plan with the scenario's [run] settings and the given FMU parameters
     (unpacked: FMUs unpacked already, see cosim.master.CoSimulation)."""
     run = scenario.run
-    settings = Settings(run.macro_step, run.algorithm, run.output_interval, run.extrapolation, run.tolerance,
-                        run.interpolation)
+    settings = run_settings(scenario)
     if run.algorithm == ALGORITHM:
         simulation: CoSimulation = Monolithic(system, plan, settings, parameters, unpacked)
     else:
@@ -191,6 +197,8 @@ def run_scenario(scenario_file: Path, out: Path | None, assignments: list[str], 
                          "interface only: run it without --fmi 3")
     system = load_system() if fmi == 2 else load_system(sources=fmi3_sources(load_system()))
     parameters = checked_parameters(scenario, system, assignments)
+    if scenario.run.algorithm != ALGORITHM:
+        check_interpolation(system, run_settings(scenario))  # before the plan: refused at once
     plan = plan_scenario(scenario)
     target = out or root / "results" / scenario.name
     with contextlib.ExitStack() as stack:
