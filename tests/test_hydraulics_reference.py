@@ -1,6 +1,6 @@
 """Hydraulics FMU against a tight-tolerance reference of the same equations: the FMU's own
 Co-Simulation integrator (TR-BDF2 inside fmi2DoStep) against SUNDIALS CVODE (scikits.odes, BDF,
-rtol 1e-10) integrating the FMU's Model Exchange interface.
+rtol 1e-9 in the test, 1e-10 in bench/hydraulics.py) integrating the FMU's Model Exchange interface.
 
 Also the harness bench/hydraulics.py uses: valve-command profiles, a load model (one equivalent
 mass, outside force and damper per cylinder, an inertia on the swing) closing the loop through the
@@ -15,9 +15,11 @@ from __future__ import annotations
 import ctypes
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pytest
+from fmpy import platform, sharedLibraryExtension
 
 from fmu_helpers import Instance
 
@@ -226,13 +228,20 @@ def run_me_reference(run: Run, rtol: float = 1e-10) -> np.ndarray:
     c_double_p = ctypes.POINTER(ctypes.c_double)
     derivatives = np.empty(n)
     lengths = np.empty(len(length_vr))
-    # the right-hand side calls the FMU's functions themselves, as FMPy binds them, with arrays made
-    # once: FMPy's wrappers (a list and a ctypes array per call) were two thirds of a run's time
-    component, dll = model.component, model.dll
-    set_time, set_states, set_real, get_derivatives = (dll.fmi2SetTime, dll.fmi2SetContinuousStates,
-                                                       dll.fmi2SetReal, dll.fmi2GetDerivatives)
-    length_refs = (ctypes.c_uint * len(length_vr))(*length_vr)
-    lengths_p, derivatives_p = lengths.ctypes.data_as(c_double_p), derivatives.ctypes.data_as(c_double_p)
+    # the right-hand side calls the FMU's functions themselves with addresses as plain integers
+    # (prototypes of its own on the loaded binary): FMPy's wrappers (a list and a ctypes array per
+    # call) were two thirds of a run's time, and a ctypes pointer made per call half the rest
+    component = model.component
+    binary = ctypes.CDLL(str(Path(model.unzipDirectory) / "binaries" / platform / f"{model.modelIdentifier}{sharedLibraryExtension}"))
+    address, size = ctypes.c_void_p, ctypes.c_size_t
+    prototypes = {"fmi2SetTime": [address, ctypes.c_double], "fmi2SetContinuousStates": [address, address, size],
+                  "fmi2SetReal": [address, address, size, address], "fmi2GetDerivatives": [address, address, size]}
+    for name, arguments in prototypes.items():
+        getattr(binary, name).argtypes, getattr(binary, name).restype = arguments, ctypes.c_int
+    set_time, set_states, set_real, get_derivatives = (binary.fmi2SetTime, binary.fmi2SetContinuousStates,
+                                                       binary.fmi2SetReal, binary.fmi2GetDerivatives)
+    length_refs = np.array(length_vr, dtype=np.uint32)
+    refs, lengths_p, derivatives_p = length_refs.ctypes.data, lengths.ctypes.data, derivatives.ctypes.data
 
     # Each macro step in its own time tau = (t - t_k) / (t_k+1 - t_k) in [0, 1]: scikits.odes
     # 2.7.0 keeps tstop in single precision, which near t = 1 s would end a step up to 6e-8 s
@@ -240,11 +249,11 @@ def run_me_reference(run: Run, rtol: float = 1e-10) -> np.ndarray:
     def rhs(tau, y, ydot):
         t = held["t"] + tau * held["dt"]
         np.add(held["length"], held["velocity"] * (t - held["t"]), out=lengths)
-        status = (set_time(component, t), set_states(component, np.ascontiguousarray(y).ctypes.data_as(c_double_p), n),
-                  set_real(component, length_refs, len(length_refs), lengths_p),
+        status = (set_time(component, t), set_states(component, np.ascontiguousarray(y).ctypes.data, n),
+                  set_real(component, refs, len(length_refs), lengths_p),
                   get_derivatives(component, derivatives_p, n))
         assert max(status) <= 1, status  # fmi2OK or fmi2Warning from every call, as FMPy checks
-        ydot[:] = held["dt"] * derivatives
+        np.multiply(derivatives, held["dt"], out=ydot)
 
     solver = ode("cvode", rhs, old_api=False, rtol=rtol, atol=atol, max_steps=500000)
     solver.set_options(tstop=1.0)
@@ -280,17 +289,23 @@ def relative_errors(run: Run, reference: np.ndarray) -> dict[str, float]:
 # ------------------------------------------------------------------------------------------------
 
 
+# The test's reference tolerance: at rtol 1e-9 the valve steps' reference lies within 4.2e-7 (of
+# each output's largest magnitude) of rtol 1e-10's, a seven-hundredth of the largest CS error it
+# measures (3.0e-4, bucket.pB, either way), in 0.7-0.9 of the time.
+REFERENCE_RTOL = 1e-9
+
+
 @pytest.fixture(scope="module")
 def valve_steps():
     run = run_cs(valve_step_commands, 2.0)
-    return run, run_me_reference(run)
+    return run, run_me_reference(run, REFERENCE_RTOL)
 
 
 def test_cs_at_1ms_within_half_a_percent_of_the_cvode_reference(valve_steps):
     """2 s of valve steps (boom, arm, bucket together beyond the pump's flow, then the swing,
     then all shut) with the loads in the loop: every pressure, force, the pump flow and the energy
     of the CS run at 1 ms macro steps lie within 0.5 % (of the output's largest magnitude) of CVODE
-    at rtol 1e-10 on the same equations through ME."""
+    at rtol 1e-9 on the same equations through ME."""
     run, reference = valve_steps
     errors = relative_errors(run, reference)
     worst = max(errors, key=errors.get)
