@@ -16,7 +16,7 @@ import signal
 import threading
 
 from dataclasses import dataclass
-from typing import Iterator
+from typing import Callable, Iterator
 
 import numpy as np
 from numpy.typing import NDArray
@@ -274,12 +274,42 @@ def _pitch_profile(spec: PlanSpec, source: str, kin: Kinematics, a3: float):
     if spec.pitch_mode == "keypoints":
         pitches = [k.pitch for k in spec.keypoints]
         return lambda i, s: (pitches[i] + s * (pitches[i + 1] - pitches[i]), np.full_like(s, pitches[i + 1] - pitches[i]))
-    from scipy.interpolate import CubicSpline  # 0.6-1.4 s to import, for this pitch mode alone
-
     nodes = np.linspace(0.0, 1.0, NODES_PER_SEGMENT)
     node_pitch = optimise_pitch(spec, source, kin, a3, nodes)
-    splines = [CubicSpline(nodes, node_pitch[i]) for i in range(len(spec.keypoints) - 1)]
-    return lambda i, s: (splines[i](s), splines[i](s, 1))
+    splines = [not_a_knot_spline(nodes, node_pitch[i]) for i in range(len(spec.keypoints) - 1)]
+    return lambda i, s: splines[i](s)
+
+
+def not_a_knot_spline(x: NDArray[np.float64], y: NDArray[np.float64]
+                      ) -> Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """The cubic spline through the points (x increasing, at least four) with not-a-knot ends (the
+    first two and the last two pieces one cubic each; de Boor, A Practical Guide to Splines, IV),
+    as a function s -> (value, d value / d s): scipy.interpolate.CubicSpline's default, whose import
+    took 0.6-1.4 s of every plan with an optimal pitch. Its slopes at the points solve the
+    C2-continuity conditions; each piece is the cubic Hermite of its ends' values and slopes."""
+    h = np.diff(x)
+    secant = np.diff(y) / h
+    n = len(x)
+    system, right = np.zeros((n, n)), np.zeros(n)
+    for i in range(1, n - 1):  # the second derivative continuous at x[i]
+        system[i, i - 1:i + 2] = h[i], 2.0 * (h[i - 1] + h[i]), h[i - 1]
+        right[i] = 3.0 * (h[i] * secant[i - 1] + h[i - 1] * secant[i])
+    # the third derivative continuous at x[1] and x[n - 2]
+    system[0, :2] = h[1], h[0] + h[1]
+    right[0] = ((h[0] + 2.0 * (h[0] + h[1])) * h[1] * secant[0] + h[0] ** 2 * secant[1]) / (h[0] + h[1])
+    system[-1, -2:] = h[-1] + h[-2], h[-2]
+    right[-1] = (h[-1] ** 2 * secant[-2] + (2.0 * (h[-2] + h[-1]) + h[-1]) * h[-2] * secant[-1]) / (h[-2] + h[-1])
+    slope = np.linalg.solve(system, right)
+    c2 = (3.0 * secant - 2.0 * slope[:-1] - slope[1:]) / h
+    c3 = (slope[:-1] + slope[1:] - 2.0 * secant) / h ** 2
+
+    def evaluate(s: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        piece = np.clip(np.searchsorted(x, s, side="right") - 1, 0, n - 2)
+        d = s - x[piece]
+        value = y[piece] + d * (slope[piece] + d * (c2[piece] + d * c3[piece]))
+        return value, slope[piece] + d * (2.0 * c2[piece] + 3.0 * d * c3[piece])
+
+    return evaluate
 
 
 def optimise_pitch(spec: PlanSpec, source: str, kin: Kinematics, a3: float, nodes: NDArray[np.float64]

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cosim import kinematics as kin
-from cosim.planning import column_units, plan_path, plan_scenario, sample_times, time_law
+from cosim.planning import column_units, not_a_knot_spline, plan_path, plan_scenario, sample_times, time_law
 from cosim.project import ROOT
 from cosim.scenario import KeyPoint, load_scenario
 from cosim.schema import InputError
@@ -103,6 +103,26 @@ def test_optimised_pitch_beats_every_constant_pitch(leveling):
             best = max(best, np.minimum(fraction, 1 - fraction).min())
     assert np.isfinite(best)
     assert plan.stroke_margin[[1, 2, 4]].min() >= best - 1e-3
+
+
+def test_the_pitch_spline_is_scipys_not_a_knot_spline():
+    """A cubic through the points is reproduced with its slope (not-a-knot: the first and last two
+    pieces one cubic each), and random points give scipy's CubicSpline to round-off, values and
+    slopes, on the optimisation's nodes and on uneven ones."""
+    from scipy.interpolate import CubicSpline
+
+    s = np.linspace(0.0, 1.0, 1001)
+    nodes = np.linspace(0.0, 1.0, 16)
+    value, slope = not_a_knot_spline(nodes, 2.0 - nodes + 3.0 * nodes ** 2 - 4.0 * nodes ** 3)(s)
+    assert np.max(np.abs(value - (2.0 - s + 3.0 * s ** 2 - 4.0 * s ** 3))) < 1e-14
+    assert np.max(np.abs(slope - (-1.0 + 6.0 * s - 12.0 * s ** 2))) < 1e-12
+    rng = np.random.default_rng(5)
+    for x in (nodes, np.concatenate([[0.0], np.sort(rng.uniform(0.05, 0.95, 5)), [1.0]])):
+        y = rng.normal(size=len(x))
+        value, slope = not_a_knot_spline(x, y)(s)
+        expected = CubicSpline(x, y)
+        assert np.max(np.abs(value - expected(s))) < 1e-12 and np.max(np.abs(slope - expected(s, 1))) < 1e-10
+        assert not np.allclose(value, np.interp(s, x, y), atol=1e-3)  # a spline, not the polyline
 
 
 def test_given_pitch_is_followed():
