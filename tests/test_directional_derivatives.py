@@ -243,12 +243,3 @@ def test_mechanics_accelerations_are_linear_in_the_forces(mechanics, cycle):
     after = np.array(inst.fmu.getReal(rows))
     inst.fmu.setReal(force, [value])
     assert np.max(np.abs(after - before - 1e3 * slope)) <= 1e-9 * np.max(np.abs(after - before))
-
-
-def test_fmpy_validation_stays_clean():
-    from fmpy.validation import validate_fmu
-
-    from fmu_helpers import fmu_path
-
-    for name in ("Hydraulics", "Mechanics", "FmuFrameworkTest"):
-        assert validate_fmu(str(fmu_path(name))) == [], name

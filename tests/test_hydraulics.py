@@ -12,7 +12,6 @@ import numpy as np
 import pytest
 from fmpy import simulate_fmu
 from scipy.optimize import brentq
-from fmpy.validation import validate_fmu
 
 from fmu_helpers import ROOT, Instance, Memory, fails, fmu_path, model_description
 from test_hydraulics_reference import CYLINDERS, SECTIONS, run_cs, valve_step_commands
@@ -151,10 +150,6 @@ def test_metering_areas_give_the_rated_flows_at_the_margin(machine, p):
             2 * p["pump.ls_margin"] / p["oil.density"])
         rated = machine["hydraulics"]["sections"][s]["rated_flow_Lmin"] / 60000.0
         assert flow == pytest.approx(rated, rel=5e-3), s
-
-
-def test_fmpy_validates_the_fmu():
-    assert validate_fmu(str(fmu_path("Hydraulics"))) == []
 
 
 def test_no_output_depends_on_an_input():

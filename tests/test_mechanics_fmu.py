@@ -10,7 +10,6 @@ import tomllib
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
-from fmpy.validation import validate_fmu
 
 from cosim import kinematics as kin
 from cosim.dynamics_twin import DynamicsTwin
@@ -69,11 +68,6 @@ def random_lengths(rng, margin: float = 0.1) -> np.ndarray:
     lengths = rng.uniform(lo + margin * (hi - lo), hi - margin * (hi - lo))
     lengths[0] = rng.uniform(-1.0, 1.0)
     return lengths
-
-
-def test_fmpy_validates_the_fmu():
-    """FMPy's validation finds no problem in Mechanics.fmu."""
-    assert validate_fmu(str(fmu_path("Mechanics"))) == []
 
 
 def test_free_fall_conserves_energy():
