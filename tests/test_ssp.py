@@ -95,11 +95,13 @@ def test_the_parameter_values_carry_the_scenario_and_its_start(archive: Path, le
 
 def test_fmpy_runs_the_exported_leveling(archive: Path, leveling_plan):
     """FMPy's own SSP master (its Jacobi loop at 1 ms, the parameter values from the archive)
-    runs the leveling to its end, the tip within 3 mm of `excavator run`'s Jacobi co-simulation."""
+    runs the leveling's first half (the start from rest and the first metre of the line), the tip
+    within 2 mm of `excavator run`'s Jacobi co-simulation (measured: 0.80 mm, at 0.12 s, the
+    largest over the whole 10 s too). The half: FMPy's loop takes 1.5 ms a macro step."""
     scenario = load_scenario(LEVELING)
     plan = leveling_plan
-    step = 1e-3
-    fmpy = simulate_ssp(str(archive), stop_time=10.0, step_size=step, parameter_set=fmpy_parameter_set(archive))
+    step, stop = 1e-3, 5.0
+    fmpy = simulate_ssp(str(archive), stop_time=stop, step_size=step, parameter_set=fmpy_parameter_set(archive))
     ours_simulation = CoSimulation(load_system(), plan, Settings(algorithm="jacobi"), scenario.parameters)
     try:
         ours = ours_simulation.run()
@@ -107,13 +109,13 @@ def test_fmpy_runs_the_exported_leveling(archive: Path, leveling_plan):
         ours_simulation.free()
     # FMPy records each row after the step that starts at the row's time
     times = fmpy["time"] + step
-    assert times[-1] == pytest.approx(10.0, abs=1.5 * step)
-    inside = times <= ours.time[-1]
-    tip = np.column_stack([np.interp(ours.time, times[inside], fmpy[f"mechanics.tip.{a}"][inside]) for a in "xyz"])
-    expected = np.column_stack([ours.columns[f"mechanics.tip.{a}"] for a in "xyz"])
+    assert times[-1] == pytest.approx(stop, abs=1.5 * step)
+    compared = ours.time <= times[-1]
+    tip = np.column_stack([np.interp(ours.time[compared], times, fmpy[f"mechanics.tip.{a}"]) for a in "xyz"])
+    expected = np.column_stack([ours.columns[f"mechanics.tip.{a}"][compared] for a in "xyz"])
     distance = np.linalg.norm(tip - expected, axis=1)
-    assert np.max(distance) < 3e-3
-    assert np.linalg.norm(expected[-1] - expected[0]) > 1.9, "the tip travelled the leveling line"
+    assert np.max(distance) < 2e-3
+    assert np.linalg.norm(expected[-1] - expected[0]) > 0.95, "the tip travelled the first metre of the line"
 
 
 def test_a_bad_export_is_one_line_and_writes_nothing(tmp_path: Path, capfd):
