@@ -99,11 +99,14 @@ MOMENTS: dict[str, Callable[[Path, Path], bool]] = {
 
 
 def stop_at(process: subprocess.Popen, reached: Callable[[], bool], number: int) -> None:
+    """The signal sent once the moment is seen, looked for every 2 ms: the shortest moment, the
+    simulation's temporary directory, lasts about 0.1 s (0.11-0.31 s measured with other jobs
+    running); looking every 0.5 ms took up to a second of CPU per run, from the run itself."""
     deadline = time.monotonic() + 300
     while not reached():
         assert process.poll() is None, f"the run ended before the moment: {process.communicate()}"
         assert time.monotonic() < deadline
-        time.sleep(0.0005)
+        time.sleep(0.002)
     process.send_signal(number)
 
 
