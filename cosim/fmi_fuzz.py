@@ -20,9 +20,9 @@ import tempfile
 import traceback
 import zipfile
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
 from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, Violation, read_fmu
 from cosim.fuzz_sequences import Generator
@@ -172,10 +172,12 @@ def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: st
     return outcome
 
 
-def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library) -> Outcome:
-    """The operations again, in a fresh child, every instance freed at the end."""
+def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library,
+           blocks: list[int] | None = None) -> Outcome:
+    """The operations again, in a fresh child, every instance freed at the end; with blocks (the
+    generator's block of each operation), the outcome's failure has the blocks of its operations."""
     def body(executor: Executor) -> None:
-        executor.replay(ops)
+        executor.replay(ops, blocks)
         executor.free_all()
     return run_in_child(fmus, body, library)
 
@@ -183,52 +185,73 @@ def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Li
 def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
            library: LibraryFactory = Library) -> Failure:
     """The failure with as few operations as delta debugging finds within `replays` replays, each
-    candidate replayed in a fresh child and kept if it fails the same way (kind and function):
-    ddmin (complements only) over the generator's blocks of calls, two guesses (only the failing
-    instance's operations; no reading ones), then ddmin over single operations. A
-    replay records only the operations it ran up to its failure, and that record is kept."""
-    best = failure
+    candidate replayed in a fresh child and kept if it fails the same way (its signature) with
+    fewer operations: two guesses (the failing instance's operations since its fmi2Instantiate;
+    all its operations), runs of the generator's blocks of calls removed, a guess (no reading
+    operations), then runs of single operations removed. A replay records only the operations it
+    ran up to its failure (not those it skipped for want of an instance), and the next candidates
+    are cut from that record; a candidate is never replayed twice. (Against ddmin over blocks and
+    then operations, the guesses last: about half the replays for the planted faults of
+    tests/test_fmi_fuzz.py, as short a result but for one of 30 failures, one operation longer.)"""
+    best = failure if len(failure.blocks) == len(failure.ops) else replace(failure, blocks=[0] * len(failure.ops))
     budget = [replays]
+    tried: set[str] = set()
 
-    def fails(candidate: list[Op]) -> bool:
+    def fails(kept: Iterable[int]) -> bool:
+        """Whether best.ops[:-1] at the indices kept, then best.ops[-1], fail the same way."""
         nonlocal best
-        if budget[0] <= 0:
+        indices = sorted(kept) + [len(best.ops) - 1]
+        ops = [best.ops[k] for k in indices]
+        key = json.dumps(ops)
+        if budget[0] <= 0 or key in tried:
             return False
         budget[0] -= 1
-        found = replay(fmus, candidate + [best.ops[-1]], library).failure
+        tried.add(key)
+        found = replay(fmus, ops, library, [best.blocks[k] for k in indices]).failure
         if found is None or found.signature != failure.signature or len(found.ops) >= len(best.ops):
             return False
         best = found
         return True
 
-    blocks: dict[int, list[Op]] = {}
-    for op, block in zip(failure.ops[:-1], failure.blocks):
-        blocks.setdefault(block, []).append(op)
-    _ddmin(list(blocks.values()), fails)
-    last = failure.ops[-1]
-    for keep in (lambda op: op.get("i") == last.get("i"), lambda op: op["f"] not in READING):
-        fails([op for op in best.ops[:-1] if keep(op)])
-    _ddmin([[op] for op in best.ops[:-1]], fails)
+    def instance_ops(since_instantiation: bool) -> list[int]:
+        slot, body = best.ops[-1].get("i"), best.ops[:-1]
+        born = max((k for k, op in enumerate(body) if op["f"] == "fmi2Instantiate" and op.get("i") == slot),
+                   default=0) if since_instantiation else 0
+        return [k for k, op in enumerate(body) if k >= born and op.get("i") == slot]
+
+    def by_block() -> list[list[int]]:
+        groups: dict[int, list[int]] = {}
+        for k, block in enumerate(best.blocks[:-1]):
+            groups.setdefault(block, []).append(k)
+        return list(groups.values())
+
+    for since_instantiation in (True, False):
+        fails(instance_ops(since_instantiation))
+    _delete_runs(by_block, fails)
+    fails(k for k, op in enumerate(best.ops[:-1]) if op["f"] not in READING)
+    _delete_runs(lambda: [[k] for k in range(len(best.ops) - 1)], fails)
     best.fmu, best.seed, best.replays = failure.fmu, failure.seed, replays - budget[0]
     return best
 
 
-def _ddmin(units: list[list[Op]], fails: Callable[[list[Op]], bool]) -> list[list[Op]]:
-    """Zeller's ddmin with complements only: remove one of n chunks of units while the rest still
-    fails, n doubling when none can go, down to single units."""
-    n = 2
-    while units:
-        size = math.ceil(len(units) / n)
-        for k in range(0, len(units), size):
-            candidate = units[:k] + units[k + size:]
-            if fails([op for unit in candidate for op in unit]):
-                units, n = candidate, max(n - 1, 2)
-                break
+def _delete_runs(units: Callable[[], list[list[int]]], fails: Callable[[list[int]], bool]) -> None:
+    """Runs of consecutive units removed while the rest still fails: at each position a run that
+    doubles after a removal and halves after a failure, the position moving on once one unit
+    cannot go; round and round (the units regrouped after each removal) until every unit has
+    failed to go since the last removal."""
+    position, run, failed = 0, 1, 0
+    while True:
+        groups = units()
+        if failed >= len(groups):
+            return
+        position %= len(groups)
+        run = min(run, len(groups) - position)
+        if fails([i for group in groups[:position] + groups[position + run:] for i in group]):
+            failed, run = 0, 2 * run
+        elif run > 1:
+            run //= 2
         else:
-            if size == 1:
-                return units
-            n = min(2 * n, len(units))
-    return units
+            failed, position = failed + 1, position + 1
 
 
 @dataclass

@@ -318,8 +318,10 @@ class Executor:
             instance.origin = None
         return handler(op, instance) if needs_instance else handler(op)
 
-    def replay(self, ops: list[dict[str, Any]]) -> None:
-        for op in ops:
+    def replay(self, ops: list[dict[str, Any]], blocks: list[int] | None = None) -> None:
+        """The operations in order, each recorded with its block (0 without blocks)."""
+        for k, op in enumerate(ops):
+            self.block = blocks[k] if blocks is not None else 0
             self.run(op)
 
     def free_all(self) -> None:
