@@ -10,33 +10,30 @@ JSON that `replay` (or `studies/fuzz_fmus.py --replay`) runs again.
 """
 from __future__ import annotations
 
-import faulthandler
 import json
 import math
 import os
 import random
 import signal
 import tempfile
-import traceback
 import zipfile
 from collections import Counter
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, Violation, read_fmu
+from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, read_fmu
+from cosim.fuzz_children import EXIT_VIOLATION, Forker, LibraryFactory, fork_here
 from cosim.fuzz_sequences import Generator
 
 CHUNK_CALLS = 2500  # calls per child: short enough to shrink fast, long enough to get deep
 SHRINK_REPLAYS = 150
-EXIT_VIOLATION, EXIT_BUG = 3, 4
 READING = {"fingerprint", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString",
            "fmi2GetDirectionalDerivative", "fmi2GetRealOutputDerivatives", "fmi2GetNominalsOfContinuousStates",
            "fmi2GetEventIndicators", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
            "fmi2GetBooleanStatus", "fmi2GetStringStatus", "fmi2GetTypesPlatform", "fmi2GetVersion"}
 
 Op = dict[str, Any]
-LibraryFactory = Callable[[FmuInfo], Library]
 
 
 def unpack(names: list[str], build: Path, into: Path) -> dict[str, FmuInfo]:
@@ -91,39 +88,16 @@ class Outcome:
 
 
 def run_in_child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None],
-                 library: LibraryFactory = Library) -> Outcome:
-    """Run body(executor) in a forked child; its recorded operations and what became of it."""
+                 library: LibraryFactory = Library, forker: Forker | None = None) -> Outcome:
+    """Run body(executor) in a forked child (from forker, if given: then body and library must be
+    picklable); its recorded operations and what became of it."""
     with tempfile.NamedTemporaryFile(prefix="fmi_fuzz_", suffix=".jsonl", delete=False) as handle:
         path = Path(handle.name)
     try:
-        pid = os.fork()
-        if pid == 0:
-            _child(fmus, body, library, path)
-        _, status = os.waitpid(pid, 0)
+        status = (forker.run if forker is not None else fork_here)(fmus, body, library, path)
         return _outcome(path.read_text().splitlines(), status)
     finally:
         path.unlink(missing_ok=True)
-
-
-def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: LibraryFactory,
-           path: Path) -> None:
-    code = 0
-    faulthandler.disable()  # the parent's (pytest's): a crash here is a result, not a traceback to print
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
-        executor = Executor(fmus, fd, library)
-        end: dict[str, Any] = {}
-        try:
-            body(executor)
-        except Violation as v:
-            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message, "detail": v.detail}
-            code = EXIT_VIOLATION
-        end.update(executor.tally())
-        os.write(fd, (json.dumps({"end": end}) + "\n").encode())
-    except BaseException:
-        os.write(fd, (json.dumps({"bug": traceback.format_exc()}) + "\n").encode())
-        code = EXIT_BUG
-    os._exit(code)
 
 
 def _outcome(lines: list[str], status: int) -> Outcome:
@@ -161,29 +135,48 @@ def _outcome(lines: list[str], status: int) -> Outcome:
     return outcome
 
 
+@dataclass(frozen=True)
+class _Generated:
+    """A child's body: the generator's sequence from seed (a class, so that it pickles)."""
+    target: str
+    seed: str
+    calls: int
+    other: str
+    longest_step: float
+
+    def __call__(self, executor: Executor) -> None:
+        Generator(random.Random(self.seed), executor, self.target, self.other, self.longest_step).generate(self.calls)
+
+
+@dataclass(frozen=True)
+class _Replayed:
+    """A child's body: the operations again (each with its block, if given), every instance freed."""
+    ops: list[Op]
+    blocks: list[int] | None
+
+    def __call__(self, executor: Executor) -> None:
+        executor.replay(self.ops, self.blocks)
+        executor.free_all()
+
+
 def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: str,
-         library: LibraryFactory = Library, longest_step: float = math.inf) -> Outcome:
+         library: LibraryFactory = Library, longest_step: float = math.inf, forker: Forker | None = None) -> Outcome:
     """One generated sequence of about `calls` FMI calls on target, from seed."""
-    def body(executor: Executor) -> None:
-        Generator(random.Random(seed), executor, target, other, longest_step).generate(calls)
-    outcome = run_in_child(fmus, body, library)
+    outcome = run_in_child(fmus, _Generated(target, seed, calls, other, longest_step), library, forker)
     if outcome.failure is not None:
         outcome.failure.fmu, outcome.failure.seed = target, seed
     return outcome
 
 
 def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library,
-           blocks: list[int] | None = None) -> Outcome:
+           blocks: list[int] | None = None, forker: Forker | None = None) -> Outcome:
     """The operations again, in a fresh child, every instance freed at the end; with blocks (the
     generator's block of each operation), the outcome's failure has the blocks of its operations."""
-    def body(executor: Executor) -> None:
-        executor.replay(ops, blocks)
-        executor.free_all()
-    return run_in_child(fmus, body, library)
+    return run_in_child(fmus, _Replayed(ops, blocks), library, forker)
 
 
 def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
-           library: LibraryFactory = Library) -> Failure:
+           library: LibraryFactory = Library, forker: Forker | None = None) -> Failure:
     """The failure with as few operations as delta debugging finds within `replays` replays, each
     candidate replayed in a fresh child and kept if it fails the same way (its signature) with
     fewer operations: two guesses (the failing instance's operations since its fmi2Instantiate;
@@ -207,7 +200,7 @@ def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REP
             return False
         budget[0] -= 1
         tried.add(key)
-        found = replay(fmus, ops, library, [best.blocks[k] for k in indices]).failure
+        found = replay(fmus, ops, library, [best.blocks[k] for k in indices], forker).failure
         if found is None or found.signature != failure.signature or len(found.ops) >= len(best.ops):
             return False
         best = found
@@ -268,16 +261,17 @@ class Report:
 def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
              chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library,
              stop_after: int | None = None, progress: Callable[[Report], None] | None = None,
-             longest_step: float = math.inf) -> Report:
+             longest_step: float = math.inf, forker: Forker | None = None) -> Report:
     """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
     seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence); with
-    stop_after, done once that many kinds are found."""
+    stop_after, done once that many kinds are found. With forker, the children are forked by it
+    (cosim/fuzz_children.py), else by this process."""
     other = other or next(n for n in fmus if n != target)
     report = Report(target, str(seed))
     done = 0
     while done < calls:
         chunk_seed = f"{seed}:{target}:{report.chunks}"
-        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step)
+        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step, forker)
         report.chunks += 1
         report.counts.update(outcome.counts)
         report.refusals.update(outcome.refusals)
@@ -287,7 +281,7 @@ def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int,
         if outcome.failure is not None:
             report.occurrences[outcome.failure.signature] += 1
             if report.occurrences[outcome.failure.signature] == 1:
-                report.failures.append(shrink(fmus, outcome.failure, replays, library))
+                report.failures.append(shrink(fmus, outcome.failure, replays, library, forker))
                 if stop_after is not None and len(report.failures) >= stop_after:
                     break
     return report

@@ -217,8 +217,10 @@ class Executor:
     operation that caused it last)."""
 
     def __init__(self, fmus: dict[str, FmuInfo], record_fd: int | None,
-                 library: Callable[[FmuInfo], Library] = Library):
+                 library: Callable[[FmuInfo], Library] = Library, limits: tuple[float, float] | None = None):
+        """limits: CPU and wall-clock seconds per call (default CPU_LIMIT and WALL_LIMIT)."""
         self.fmus = fmus
+        self.cpu_limit, self.wall_limit = limits if limits is not None else (CPU_LIMIT, WALL_LIMIT)
         self._open = library
         self.libraries: dict[str, Library] = {}
         self.instances: dict[int, Instance] = {}
@@ -266,8 +268,8 @@ class Executor:
 
     def _call(self, name: str, library: Library, *arguments: Any) -> Any:
         self.messages.clear()
-        signal.setitimer(signal.ITIMER_PROF, CPU_LIMIT)
-        signal.setitimer(signal.ITIMER_REAL, WALL_LIMIT)
+        signal.setitimer(signal.ITIMER_PROF, self.cpu_limit)
+        signal.setitimer(signal.ITIMER_REAL, self.wall_limit)
         result = getattr(library.dll, name)(*arguments)
         signal.setitimer(signal.ITIMER_PROF, 0.0)
         signal.setitimer(signal.ITIMER_REAL, 0.0)

@@ -9,10 +9,12 @@ Longer runs: studies/fuzz_fmus.py --seed S --calls N [--fmu NAME].
 """
 from __future__ import annotations
 
+import functools
 import math
 import os
 import signal
 import tempfile
+import time
 from pathlib import Path
 from typing import Any, Callable
 
@@ -21,6 +23,7 @@ import pytest
 import cosim.fuzz_calls
 from cosim.fmi_fuzz import campaign, fuzz, replay, unpack
 from cosim.fuzz_calls import FmuInfo, Library
+from cosim.fuzz_children import Forker
 
 from fmu_helpers import ROOT
 
@@ -35,19 +38,26 @@ def fmus():
         yield unpack(FMUS, ROOT / "build", Path(directory))
 
 
+@pytest.fixture(scope="module")
+def forker():
+    """The children forked from a small server of their own, not from this (large) pytest process."""
+    with Forker() as server:
+        yield server
+
+
 @pytest.mark.parametrize("name", FMUS)
-def test_fuzzed_fmu_neither_crashes_hangs_nor_hands_out_non_finite_values(fmus, name):
+def test_fuzzed_fmu_neither_crashes_hangs_nor_hands_out_non_finite_values(fmus, forker, name):
     other = FMUS[(FMUS.index(name) + 1) % len(FMUS)]
-    report = campaign(fmus, name, SEED, CALLS, other, replays=60, stop_after=1)  # a hang costs 1 s a replay
+    report = campaign(fmus, name, SEED, CALLS, other, replays=60, stop_after=1, forker=forker)  # a hang costs 1 s a replay
     assert not report.failures, "\n".join(f.describe() for f in report.failures)
     assert sum(report.counts.values()) >= CALLS
     assert len(report.counts) >= 40  # (almost) every FMI 2.0 function was called
     assert report.refusals  # and out-of-order calls were refused, each with its message
 
 
-def test_a_seed_gives_the_same_sequence_and_another_seed_another(fmus):
-    first, again = (fuzz(fmus, "Trajectory", "same", 1500, "Controller") for _ in range(2))
-    other = fuzz(fmus, "Trajectory", "different", 1500, "Controller")
+def test_a_seed_gives_the_same_sequence_and_another_seed_another(fmus, forker):
+    first, again = (fuzz(fmus, "Trajectory", "same", 1500, "Controller", forker=forker) for _ in range(2))
+    other = fuzz(fmus, "Trajectory", "different", 1500, "Controller", forker=forker)
     assert len(first.ops) > 1000
     assert first.ops == again.ops and first.counts == again.counts and first.refusals == again.refusals
     assert other.ops != first.ops
@@ -69,9 +79,24 @@ class FaultyLibrary(Library):
         self.dll = Dll()
 
 
+def planted(fault: Callable[[FaultyLibrary, str, Callable, tuple], Any], fmu: FmuInfo) -> Library:
+    """The fault planted in the Trajectory, the other FMUs as they are (with functools.partial: a
+    library factory that pickles, for the fork server)."""
+    return FaultyLibrary(fmu, fault) if fmu.name == "Trajectory" else Library(fmu)
+
+
 def hang(library, name, function, arguments):
     if name == "fmi2DoStep" and arguments[2] == 0.1:
         while True:
+            pass
+    return function(*arguments)
+
+
+def slow_step(library, name, function, arguments):
+    """A step of 0.1 s that takes 0.2 s of CPU: over a limit of 0.05 s, under the default 1 s."""
+    if name == "fmi2DoStep" and arguments[2] == 0.1:
+        began = time.process_time()
+        while time.process_time() - began < 0.2:
             pass
     return function(*arguments)
 
@@ -123,13 +148,34 @@ def unrestored_state(library, name, function, arguments):
     (shared_value, "values changed", "fingerprint", 15),
     (unrestored_state, "values changed", "fingerprint", 8),
 ])
-def test_the_fuzzer_catches_a_planted_fault_and_shrinks_it(fmus, monkeypatch, fault, kind, function, most):
+def test_the_fuzzer_catches_a_planted_fault_and_shrinks_it(fmus, forker, monkeypatch, fault, kind, function, most):
     monkeypatch.setattr(cosim.fuzz_calls, "CPU_LIMIT", 0.05)  # the planted hang never ends: a short wait will do
-    faulty = lambda fmu: FaultyLibrary(fmu, fault) if fmu.name == "Trajectory" else Library(fmu)
-    report = campaign(fmus, "Trajectory", "planted", 20_000, "Controller", chunk=500, library=faulty, stop_after=1)
+    faulty = functools.partial(planted, fault)
+    report = campaign(fmus, "Trajectory", "planted", 20_000, "Controller", chunk=500, library=faulty, stop_after=1,
+                      forker=forker)
     assert [f.signature[:2] for f in report.failures] == [(kind, function)]
     shrunk = report.failures[0]
     assert len(shrunk.ops) <= most, shrunk.describe()  # from hundreds (the bounds: as measured, the fault's own path)
-    again = replay(fmus, shrunk.ops, faulty).failure
+    again = replay(fmus, shrunk.ops, faulty, forker=forker).failure
     assert again is not None and again.signature == shrunk.signature
-    assert replay(fmus, shrunk.ops).failure is None  # without the fault the same calls pass
+    assert replay(fmus, shrunk.ops, forker=forker).failure is None  # without the fault the same calls pass
+
+
+def test_a_child_ends_alike_forked_from_the_caller_or_from_the_server(fmus, forker, monkeypatch):
+    """The fork server's children are the caller's own: a planted crash, a slow step (over the
+    caller's CPU limit, not the default's) and a step that passes give the same record, failure and
+    counts either way."""
+    monkeypatch.setattr(cosim.fuzz_calls, "CPU_LIMIT", 0.05)
+    instantiate = {"f": "fmi2Instantiate", "i": 0, "fmu": "Trajectory", "kind": 1, "name": "i0", "guid": "ok",
+                   "resources": "ok", "logging": 0}
+    cases = [(crash, [instantiate, {"f": "fmi2SetupExperiment", "i": 0, "start": 1e9, "tolerance": None, "stop": None}]),
+             (slow_step, [instantiate, {"f": "fmi2DoStep", "i": 0, "dt": 0.0, "h": 0.1}]),
+             (slow_step, [instantiate, {"f": "fmi2DoStep", "i": 0, "dt": 0.0, "h": 1e-3}])]
+    ends = []
+    for fault, ops in cases:
+        here, served = (replay(fmus, ops, functools.partial(planted, fault), forker=f) for f in (None, forker))
+        assert here.ops == served.ops and here.counts == served.counts and here.refusals == served.refusals
+        ends.append([(o.failure.signature, o.failure.message) if o.failure else None for o in (here, served)])
+    assert ends[0] == [(("crash", "fmi2SetupExperiment", ""), "the process died of SIGSEGV")] * 2
+    assert ends[1][0] == ends[1][1] and ends[1][0][0] == ("hang", "fmi2DoStep", "step < 1 s")
+    assert ends[2] == [None, None]  # a step other than the planted one passes, both ways
