@@ -290,7 +290,7 @@ class Executor:
 
     def _finite(self, name: str, status: int, values: Any, vrs: list[int] | None, instance: Instance,
                 what: str = "") -> None:
-        if status > 1:
+        if status > 1 or all(map(math.isfinite, values)):
             return
         for k, value in enumerate(values):
             if not math.isfinite(value):

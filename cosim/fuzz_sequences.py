@@ -34,6 +34,7 @@ class Generator:
         self.rng, self.ex, self.other = rng, executor, other
         self.steps = tuple(h for h in STEPS if not abs(h) > longest_step or not math.isfinite(h))
         self.fmu: FmuInfo = executor.fmus[target]
+        self._variables: dict[tuple[tuple[str, ...], str | None], tuple[Variable, ...]] = {}  # asked often
         self.keys = 0
         self.blocks: list[tuple[Callable[[int], None], float]] = [
             (self.start, 3.0), (self.run, 6.0), (self.extreme, 2.0), (self.parameter_extreme, 2.0),
@@ -71,7 +72,10 @@ class Generator:
         return 1e-3 if self.chance(0.75) else self.rng.choice(self.steps)
 
     def variables(self, *causalities: str, kind: str | None = None) -> tuple[Variable, ...]:
-        return tuple(v for v in self.fmu.of(*causalities) if kind is None or v.type == kind)
+        key = (causalities, kind)
+        if key not in self._variables:
+            self._variables[key] = tuple(v for v in self.fmu.of(*causalities) if kind is None or v.type == kind)
+        return self._variables[key]
 
     def instance(self, slot: int) -> Instance | None:
         return self.ex.instances.get(slot)
