@@ -10,33 +10,30 @@ JSON that `replay` (or `studies/fuzz_fmus.py --replay`) runs again.
 """
 from __future__ import annotations
 
-import faulthandler
 import json
 import math
 import os
 import random
 import signal
 import tempfile
-import traceback
 import zipfile
 from collections import Counter
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterable
 
-from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, Violation, read_fmu
+from cosim.fuzz_calls import STATUS, Executor, FmuInfo, Library, read_fmu
+from cosim.fuzz_children import EXIT_VIOLATION, Forker, LibraryFactory, fork_here
 from cosim.fuzz_sequences import Generator
 
 CHUNK_CALLS = 2500  # calls per child: short enough to shrink fast, long enough to get deep
 SHRINK_REPLAYS = 150
-EXIT_VIOLATION, EXIT_BUG = 3, 4
 READING = {"fingerprint", "fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2GetString",
            "fmi2GetDirectionalDerivative", "fmi2GetRealOutputDerivatives", "fmi2GetNominalsOfContinuousStates",
            "fmi2GetEventIndicators", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
            "fmi2GetBooleanStatus", "fmi2GetStringStatus", "fmi2GetTypesPlatform", "fmi2GetVersion"}
 
 Op = dict[str, Any]
-LibraryFactory = Callable[[FmuInfo], Library]
 
 
 def unpack(names: list[str], build: Path, into: Path) -> dict[str, FmuInfo]:
@@ -91,39 +88,16 @@ class Outcome:
 
 
 def run_in_child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None],
-                 library: LibraryFactory = Library) -> Outcome:
-    """Run body(executor) in a forked child; its recorded operations and what became of it."""
+                 library: LibraryFactory = Library, forker: Forker | None = None) -> Outcome:
+    """Run body(executor) in a forked child (from forker, if given: then body and library must be
+    picklable); its recorded operations and what became of it."""
     with tempfile.NamedTemporaryFile(prefix="fmi_fuzz_", suffix=".jsonl", delete=False) as handle:
         path = Path(handle.name)
     try:
-        pid = os.fork()
-        if pid == 0:
-            _child(fmus, body, library, path)
-        _, status = os.waitpid(pid, 0)
+        status = (forker.run if forker is not None else fork_here)(fmus, body, library, path)
         return _outcome(path.read_text().splitlines(), status)
     finally:
         path.unlink(missing_ok=True)
-
-
-def _child(fmus: dict[str, FmuInfo], body: Callable[[Executor], None], library: LibraryFactory,
-           path: Path) -> None:
-    code = 0
-    faulthandler.disable()  # the parent's (pytest's): a crash here is a result, not a traceback to print
-    try:
-        fd = os.open(path, os.O_WRONLY | os.O_APPEND)
-        executor = Executor(fmus, fd, library)
-        end: dict[str, Any] = {}
-        try:
-            body(executor)
-        except Violation as v:
-            end["failure"] = {"kind": v.kind, "function": v.function, "message": v.message, "detail": v.detail}
-            code = EXIT_VIOLATION
-        end.update(executor.tally())
-        os.write(fd, (json.dumps({"end": end}) + "\n").encode())
-    except BaseException:
-        os.write(fd, (json.dumps({"bug": traceback.format_exc()}) + "\n").encode())
-        code = EXIT_BUG
-    os._exit(code)
 
 
 def _outcome(lines: list[str], status: int) -> Outcome:
@@ -161,74 +135,116 @@ def _outcome(lines: list[str], status: int) -> Outcome:
     return outcome
 
 
+@dataclass(frozen=True)
+class _Generated:
+    """A child's body: the generator's sequence from seed (a class, so that it pickles)."""
+    target: str
+    seed: str
+    calls: int
+    other: str
+    longest_step: float
+
+    def __call__(self, executor: Executor) -> None:
+        Generator(random.Random(self.seed), executor, self.target, self.other, self.longest_step).generate(self.calls)
+
+
+@dataclass(frozen=True)
+class _Replayed:
+    """A child's body: the operations again (each with its block, if given), every instance freed."""
+    ops: list[Op]
+    blocks: list[int] | None
+
+    def __call__(self, executor: Executor) -> None:
+        executor.replay(self.ops, self.blocks)
+        executor.free_all()
+
+
 def fuzz(fmus: dict[str, FmuInfo], target: str, seed: str, calls: int, other: str,
-         library: LibraryFactory = Library, longest_step: float = math.inf) -> Outcome:
+         library: LibraryFactory = Library, longest_step: float = math.inf, forker: Forker | None = None) -> Outcome:
     """One generated sequence of about `calls` FMI calls on target, from seed."""
-    def body(executor: Executor) -> None:
-        Generator(random.Random(seed), executor, target, other, longest_step).generate(calls)
-    outcome = run_in_child(fmus, body, library)
+    outcome = run_in_child(fmus, _Generated(target, seed, calls, other, longest_step), library, forker)
     if outcome.failure is not None:
         outcome.failure.fmu, outcome.failure.seed = target, seed
     return outcome
 
 
-def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library) -> Outcome:
-    """The operations again, in a fresh child, every instance freed at the end."""
-    def body(executor: Executor) -> None:
-        executor.replay(ops)
-        executor.free_all()
-    return run_in_child(fmus, body, library)
+def replay(fmus: dict[str, FmuInfo], ops: list[Op], library: LibraryFactory = Library,
+           blocks: list[int] | None = None, forker: Forker | None = None) -> Outcome:
+    """The operations again, in a fresh child, every instance freed at the end; with blocks (the
+    generator's block of each operation), the outcome's failure has the blocks of its operations."""
+    return run_in_child(fmus, _Replayed(ops, blocks), library, forker)
 
 
 def shrink(fmus: dict[str, FmuInfo], failure: Failure, replays: int = SHRINK_REPLAYS,
-           library: LibraryFactory = Library) -> Failure:
+           library: LibraryFactory = Library, forker: Forker | None = None) -> Failure:
     """The failure with as few operations as delta debugging finds within `replays` replays, each
-    candidate replayed in a fresh child and kept if it fails the same way (kind and function):
-    ddmin (complements only) over the generator's blocks of calls, two guesses (only the failing
-    instance's operations; no reading ones), then ddmin over single operations. A
-    replay records only the operations it ran up to its failure, and that record is kept."""
-    best = failure
+    candidate replayed in a fresh child and kept if it fails the same way (its signature) with
+    fewer operations: two guesses (the failing instance's operations since its fmi2Instantiate;
+    all its operations), runs of the generator's blocks of calls removed, a guess (no reading
+    operations), then runs of single operations removed. A replay records only the operations it
+    ran up to its failure (not those it skipped for want of an instance), and the next candidates
+    are cut from that record; a candidate is never replayed twice. (Against ddmin over blocks and
+    then operations, the guesses last: about half the replays for the planted faults of
+    tests/test_fmi_fuzz.py, as short a result but for one of 30 failures, one operation longer.)"""
+    best = failure if len(failure.blocks) == len(failure.ops) else replace(failure, blocks=[0] * len(failure.ops))
     budget = [replays]
+    tried: set[str] = set()
 
-    def fails(candidate: list[Op]) -> bool:
+    def fails(kept: Iterable[int]) -> bool:
+        """Whether best.ops[:-1] at the indices kept, then best.ops[-1], fail the same way."""
         nonlocal best
-        if budget[0] <= 0:
+        indices = sorted(kept) + [len(best.ops) - 1]
+        ops = [best.ops[k] for k in indices]
+        key = json.dumps(ops)
+        if budget[0] <= 0 or key in tried:
             return False
         budget[0] -= 1
-        found = replay(fmus, candidate + [best.ops[-1]], library).failure
+        tried.add(key)
+        found = replay(fmus, ops, library, [best.blocks[k] for k in indices], forker).failure
         if found is None or found.signature != failure.signature or len(found.ops) >= len(best.ops):
             return False
         best = found
         return True
 
-    blocks: dict[int, list[Op]] = {}
-    for op, block in zip(failure.ops[:-1], failure.blocks):
-        blocks.setdefault(block, []).append(op)
-    _ddmin(list(blocks.values()), fails)
-    last = failure.ops[-1]
-    for keep in (lambda op: op.get("i") == last.get("i"), lambda op: op["f"] not in READING):
-        fails([op for op in best.ops[:-1] if keep(op)])
-    _ddmin([[op] for op in best.ops[:-1]], fails)
+    def instance_ops(since_instantiation: bool) -> list[int]:
+        slot, body = best.ops[-1].get("i"), best.ops[:-1]
+        born = max((k for k, op in enumerate(body) if op["f"] == "fmi2Instantiate" and op.get("i") == slot),
+                   default=0) if since_instantiation else 0
+        return [k for k, op in enumerate(body) if k >= born and op.get("i") == slot]
+
+    def by_block() -> list[list[int]]:
+        groups: dict[int, list[int]] = {}
+        for k, block in enumerate(best.blocks[:-1]):
+            groups.setdefault(block, []).append(k)
+        return list(groups.values())
+
+    for since_instantiation in (True, False):
+        fails(instance_ops(since_instantiation))
+    _delete_runs(by_block, fails)
+    fails(k for k, op in enumerate(best.ops[:-1]) if op["f"] not in READING)
+    _delete_runs(lambda: [[k] for k in range(len(best.ops) - 1)], fails)
     best.fmu, best.seed, best.replays = failure.fmu, failure.seed, replays - budget[0]
     return best
 
 
-def _ddmin(units: list[list[Op]], fails: Callable[[list[Op]], bool]) -> list[list[Op]]:
-    """Zeller's ddmin with complements only: remove one of n chunks of units while the rest still
-    fails, n doubling when none can go, down to single units."""
-    n = 2
-    while units:
-        size = math.ceil(len(units) / n)
-        for k in range(0, len(units), size):
-            candidate = units[:k] + units[k + size:]
-            if fails([op for unit in candidate for op in unit]):
-                units, n = candidate, max(n - 1, 2)
-                break
+def _delete_runs(units: Callable[[], list[list[int]]], fails: Callable[[list[int]], bool]) -> None:
+    """Runs of consecutive units removed while the rest still fails: at each position a run that
+    doubles after a removal and halves after a failure, the position moving on once one unit
+    cannot go; round and round (the units regrouped after each removal) until every unit has
+    failed to go since the last removal."""
+    position, run, failed = 0, 1, 0
+    while True:
+        groups = units()
+        if failed >= len(groups):
+            return
+        position %= len(groups)
+        run = min(run, len(groups) - position)
+        if fails([i for group in groups[:position] + groups[position + run:] for i in group]):
+            failed, run = 0, 2 * run
+        elif run > 1:
+            run //= 2
         else:
-            if size == 1:
-                return units
-            n = min(2 * n, len(units))
-    return units
+            failed, position = failed + 1, position + 1
 
 
 @dataclass
@@ -245,16 +261,17 @@ class Report:
 def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int, other: str | None = None,
              chunk: int = CHUNK_CALLS, replays: int = SHRINK_REPLAYS, library: LibraryFactory = Library,
              stop_after: int | None = None, progress: Callable[[Report], None] | None = None,
-             longest_step: float = math.inf) -> Report:
+             longest_step: float = math.inf, forker: Forker | None = None) -> Report:
     """`calls` FMI calls on target in sequences of `chunk` calls, each in its own child from the
     seed "<seed>:<target>:<k>"; each kind of failure shrunk once (its first occurrence); with
-    stop_after, done once that many kinds are found."""
+    stop_after, done once that many kinds are found. With forker, the children are forked by it
+    (cosim/fuzz_children.py), else by this process."""
     other = other or next(n for n in fmus if n != target)
     report = Report(target, str(seed))
     done = 0
     while done < calls:
         chunk_seed = f"{seed}:{target}:{report.chunks}"
-        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step)
+        outcome = fuzz(fmus, target, chunk_seed, min(chunk, calls - done), other, library, longest_step, forker)
         report.chunks += 1
         report.counts.update(outcome.counts)
         report.refusals.update(outcome.refusals)
@@ -264,7 +281,7 @@ def campaign(fmus: dict[str, FmuInfo], target: str, seed: int | str, calls: int,
         if outcome.failure is not None:
             report.occurrences[outcome.failure.signature] += 1
             if report.occurrences[outcome.failure.signature] == 1:
-                report.failures.append(shrink(fmus, outcome.failure, replays, library))
+                report.failures.append(shrink(fmus, outcome.failure, replays, library, forker))
                 if stop_after is not None and len(report.failures) >= stop_after:
                     break
     return report
