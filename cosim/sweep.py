@@ -138,24 +138,51 @@ def engine_runs(bundle: Bundle, workers: int) -> Iterator[Callable[[list[dict[st
 QUIET_WORKERS = {"distributed.worker.profile.enabled": False, "distributed.admin.system-monitor.gil.enabled": False}
 
 
-def _local_cluster(factory, workers: int):
+# The local cluster's worker processes fork from one server process that has imported these once
+# (multiprocessing's "forkserver"), instead of each starting an interpreter that imports them
+# (1.4 s of CPU for distributed, 0.9 s for the engine, per worker): bench/sweep_start.py.
+FORKSERVER_PRELOAD = ["distributed", "cosim.engine"]
+
+
+def _local_cluster(factory, workers: int, start_method: str = "forkserver"):
     """A LocalCluster of single-threaded worker processes (QUIET_WORKERS) that ignore SIGINT (a
-    Python process started with SIGINT ignored keeps ignoring it): Ctrl-C interrupts this process
-    alone, which closes them."""
+    Python process started with SIGINT ignored keeps ignoring it, and the fork server gives its
+    children the disposition it started with): Ctrl-C interrupts this process alone, which closes
+    them. Started from another thread than the main one, which cannot ignore SIGINT, the workers
+    are spawned as new interpreters, not forked from a server that would keep SIGINT for later
+    clusters. start_method "spawn" starts every worker as a new interpreter (bench/sweep_start.py's
+    baseline)."""
     import dask
 
-    def start():
-        with dask.config.set(QUIET_WORKERS):
+    def start(method: str):
+        with dask.config.set({**QUIET_WORKERS, "distributed.worker.multiprocessing-method": method}):
             return factory(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                            silence_logs=logging.ERROR)
 
     if threading.current_thread() is not threading.main_thread():
-        return start()
+        return start("spawn")
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        return start()
+        if start_method == "forkserver":
+            _start_forkserver()
+        return start(start_method)
     finally:
         signal.signal(signal.SIGINT, previous)
+
+
+def _start_forkserver() -> None:
+    """This process's fork server, started now (with this thread's signal dispositions) if it is
+    not running: later clusters of this process fork from the same one."""
+    import multiprocessing
+    import multiprocessing.forkserver
+
+    import dask
+    from distributed.utils import get_mp_context
+
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
+        get_mp_context()  # distributed sets its preload list on the first call: ours replaces it
+    multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
+    multiprocessing.forkserver.ensure_running()
 
 
 def _warm_up() -> None:
