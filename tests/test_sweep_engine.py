@@ -3,6 +3,7 @@ their reasons, a lost Dask worker loses no run, and a killed sweep resumes where
 from __future__ import annotations
 
 import json
+import logging
 import math
 import os
 import signal
@@ -207,33 +208,32 @@ def _kill(process: subprocess.Popen) -> None:
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A scheduler and two single-threaded workers, separate processes on localhost; yields the
+    """A scheduler in this process (distributed is imported here already: a `dask scheduler`
+    process would import it again, 1.5 s of CPU) and two single-threaded workers, separate
+    processes on localhost (`dask worker`, no nanny: a killed one stays lost); yields the
     scheduler's address and the worker processes."""
-    scheduler_file = tmp_path / "scheduler.json"
+    from distributed import Client, LocalCluster
+
     environment = {**os.environ, "PYTHONPATH": str(ROOT)}
     common = dict(cwd=tmp_path, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    processes = [subprocess.Popen([str(DASK), "scheduler", "--port", "0", "--no-dashboard",
-                                   "--scheduler-file", str(scheduler_file)], **common)]
-    try:
-        _wait(scheduler_file.exists, 60, "the scheduler")
-        workers = [subprocess.Popen([str(DASK), "worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1",
-                                     "--no-nanny", "--no-dashboard", "--name", f"worker-{i}"], **common)
+    with LocalCluster(n_workers=0, dashboard_address=None, silence_logs=logging.ERROR) as scheduler:
+        address = scheduler.scheduler_address
+        workers = [subprocess.Popen([str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                     "--name", f"worker-{i}"], **common)
                    for i in range(2)]
-        processes += workers
-        from distributed import Client
-
-        address = json.loads(scheduler_file.read_text())["address"]
-        with Client(address, timeout=60) as client:
-            client.wait_for_workers(2, timeout=60)
-        yield address, workers
-    finally:
-        for process in reversed(processes):
-            _kill(process)
+        try:
+            with Client(address, timeout=60) as client:
+                client.wait_for_workers(2, timeout=60)
+            yield address, workers
+        finally:
+            for process in workers:
+                _kill(process)
 
 
 def test_a_lost_worker_loses_no_run(scenario, bundle, tmp_path, dask_cluster):
-    """On a cluster of separate processes, one worker killed (SIGKILL) in the middle of a sweep:
-    every run ends in the database once, all ok, the rest run by the other worker."""
+    """On a cluster whose two workers are separate processes, one of them killed (SIGKILL) in the
+    middle of a sweep: every run ends in the database once, all ok, the rest run by the other
+    worker."""
     address, workers = dask_cluster
     points = gains(24)
     out = tmp_path / "sweep"
