@@ -156,8 +156,10 @@ def _local_cluster(factory, workers: int, start_method: str = "forkserver"):
 
     def start(method: str):
         with dask.config.set({**QUIET_WORKERS, "distributed.worker.multiprocessing-method": method}):
+            # no dashboard; the scheduler's HTTP server (health and metrics) on a free port, not on
+            # 8787 with a warning when another cluster of this machine has it
             return factory(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                           silence_logs=logging.ERROR)
+                           scheduler_kwargs={"dashboard_address": ":0"}, silence_logs=logging.ERROR)
 
     if threading.current_thread() is not threading.main_thread():
         return start("spawn")
