@@ -81,10 +81,10 @@ def bundle(scenario):
 @pytest.fixture(scope="module")
 def dask_scheduler() -> Iterator[str]:
     """The address of a LocalCluster of one single-threaded worker process, for the sweeps here that
-    only need some cluster: one start for the module (each costs about 3 s of CPU per worker
-    process, the nanny's and the worker's imports), closed with it (idle, a cluster's heartbeats
-    take CPU too). The local cluster `excavator sweep` starts, and the cluster of separate
-    processes that loses a worker, are their tests' own."""
+    only need some cluster: one start for the module, closed with it. Its two tests are the
+    module's last: idle, a cluster's heartbeats take CPU too (0.07 s a second here). The local
+    cluster `excavator sweep` starts, and the cluster of separate processes that loses a worker,
+    are their tests' own."""
     from distributed import Client, LocalCluster
 
     from cosim.sweep import _local_cluster
@@ -146,29 +146,58 @@ def test_a_run_gives_the_kpis_of_excavator_run(scenario, bundle, tmp_path):
     assert record.kpis != run_one(bundle, {**changes, "controller.boom.ap": 6.6}).kpis  # a parameter acts
 
 
-def test_failing_runs_are_stored_with_the_fmus_message(scenario, bundle, tmp_path, dask_scheduler, capfd):
-    """A run the mechanics refuses and one with an unknown parameter are stored as failed with the
-    message `excavator run` prints (all it prints, the FMUs' own output included); the other runs
-    finish."""
-    points = [gains(1)[0], FAILING, UNKNOWN, gains(2)[1]]
-    run_sweep(points, scenario, tmp_path / "sweep", {"sweep_file": "test"}, scheduler=dask_scheduler, progress=False)
-    stored = {row["design_index"]: row for row in rows(tmp_path / "sweep")}
-    assert sorted(stored) == [0, 1, 2, 3]
-    assert [stored[i]["status"] for i in range(4)] == ["ok", "failed", "failed", "ok"]
-    capfd.readouterr()
-    for index in (1, 2):
-        assert stored[index]["kpis"] == {}
-        status = cli.main(["run", str(scenario), "--out", str(tmp_path / "cli"),
-                           *(f"--set={name}={value!r}" for name, value in points[index].items())])
-        assert status != 0
-        assert capfd.readouterr().err.strip() == f"excavator: error: {stored[index]['reason']}".strip()
-    assert stored[1]["reason"].startswith("mechanics: fmi2GetReal returned error at t = 0 s")
-    assert "initial.payload = 100 kg is outside [0, 50] kg" in stored[1]["reason"]  # the FMU's own log line
-    assert "controller.boom.apx" in stored[2]["reason"] and "controller.boom.ap" in stored[2]["reason"]
-    assert stored[0]["reason"] is None and stored[0]["kpis"]["tip_error_mm.max_distance"] > 0
-    header = (tmp_path / "sweep" / "runs.csv").read_text().splitlines()[0].split(",")
-    assert header[:3] == ["design_index", "key", "status"] and header[-3:] == ["reason", "wall_time_s", "worker"]
-    assert "controller.boom.ap" in header and "tip_error_mm.max_distance" in header
+def test_a_directory_of_another_sweep_is_refused(scenario, tmp_path):
+    """Resuming into a directory whose runs came from another sweep file is an error, nothing run."""
+    out = tmp_path / "sweep"
+    with SweepStore(out / DATABASE) as store:
+        store.set_meta({"sweep_file": "another"})
+    with pytest.raises(ValueError, match="another sweep file"):
+        run_sweep(gains(1), scenario, out, {"sweep_file": "this one"}, workers=1, progress=False)
+    assert _count(out / DATABASE) == 0
+
+
+def test_excavator_sweep_runs_a_sweep_file_and_reports(tmp_path: Path, capfd):
+    """`excavator sweep` end to end: a 2 x 2 grid of a sweep file on two local workers, every run
+    in the database, runs.csv, the report with the best runs, and a bad sweep file refused in one
+    line before anything runs."""
+    (tmp_path / "short.toml").write_text(SHORT_LEVELING)
+    sweep_file = tmp_path / "grid.toml"
+    sweep_file.write_text("""
+[sweep]
+name = "tiny_grid"
+scenario = "short.toml"
+[design]
+kind = "grid"
+[[parameters]]
+name = "controller.boom.ap"
+values = [4.0, 6.0]
+[[parameters]]
+name = "valves.spool_overlap"
+values = [0.08, 0.12]
+[kpis]
+keep = ["tip_error_mm.max_distance"]
+rank_by = "tip_error_mm.max_distance"
+""")
+    out = tmp_path / "out"
+    # in this process (its interpreter has the imports, its fork server the workers' ones): what the
+    # command does, all but the interpreter's start
+    status = cli.main(["sweep", str(sweep_file), "--out", str(out), "--workers", "2"])
+    result = capfd.readouterr()
+    assert status == 0, result.err
+    assert "4 points, 4 runs stored (0 failed)" in result.out
+    with SweepStore(out / DATABASE) as store:
+        rows = store.rows()
+    assert sorted(row["design_index"] for row in rows) == [0, 1, 2, 3] and {r["status"] for r in rows} == {"ok"}
+    overlaps = {row["parameters"]["valves.spool_overlap"] for row in rows}
+    assert overlaps == {0.08, 0.12}
+    best = (out / "best.md").read_text()
+    assert best.count("`excavator run ") == 4 and "--set controller.boom.ap=" in best
+    assert (out / "runs.csv").is_file() and (out / "figures" / "heatmap_tip_error_mm.max_distance.png").is_file()
+    sweep_file.write_text(sweep_file.read_text().replace("valves.spool_overlap", "valves.spool_overlapp"))
+    assert cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "b")]) == 2  # in this process
+    bad = capfd.readouterr().err
+    assert len(bad.strip().splitlines()) == 1
+    assert str(sweep_file) in bad and "did you mean" in bad and not (tmp_path / "b").exists()
 
 
 def _wait(condition, timeout: float, what: str) -> None:
@@ -216,7 +245,8 @@ def dask_cluster(tmp_path):
 
     environment = {**os.environ, "PYTHONPATH": str(ROOT)}
     common = dict(cwd=tmp_path, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    with LocalCluster(n_workers=0, dashboard_address=None, silence_logs=logging.ERROR) as scheduler:
+    with LocalCluster(n_workers=0, dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
+                      silence_logs=logging.ERROR) as scheduler:
         address = scheduler.scheduler_address
         workers = [subprocess.Popen([str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
                                      "--name", f"worker-{i}"], **common)
@@ -262,6 +292,31 @@ def test_a_lost_worker_loses_no_run(scenario, bundle, tmp_path, dask_cluster):
     assert sum(not row["worker"].endswith(killed) for row in stored) >= len(points) // 2
 
 
+def test_failing_runs_are_stored_with_the_fmus_message(scenario, bundle, tmp_path, dask_scheduler, capfd):
+    """A run the mechanics refuses and one with an unknown parameter are stored as failed with the
+    message `excavator run` prints (all it prints, the FMUs' own output included); the other runs
+    finish."""
+    points = [gains(1)[0], FAILING, UNKNOWN, gains(2)[1]]
+    run_sweep(points, scenario, tmp_path / "sweep", {"sweep_file": "test"}, scheduler=dask_scheduler, progress=False)
+    stored = {row["design_index"]: row for row in rows(tmp_path / "sweep")}
+    assert sorted(stored) == [0, 1, 2, 3]
+    assert [stored[i]["status"] for i in range(4)] == ["ok", "failed", "failed", "ok"]
+    capfd.readouterr()
+    for index in (1, 2):
+        assert stored[index]["kpis"] == {}
+        status = cli.main(["run", str(scenario), "--out", str(tmp_path / "cli"),
+                           *(f"--set={name}={value!r}" for name, value in points[index].items())])
+        assert status != 0
+        assert capfd.readouterr().err.strip() == f"excavator: error: {stored[index]['reason']}".strip()
+    assert stored[1]["reason"].startswith("mechanics: fmi2GetReal returned error at t = 0 s")
+    assert "initial.payload = 100 kg is outside [0, 50] kg" in stored[1]["reason"]  # the FMU's own log line
+    assert "controller.boom.apx" in stored[2]["reason"] and "controller.boom.ap" in stored[2]["reason"]
+    assert stored[0]["reason"] is None and stored[0]["kpis"]["tip_error_mm.max_distance"] > 0
+    header = (tmp_path / "sweep" / "runs.csv").read_text().splitlines()[0].split(",")
+    assert header[:3] == ["design_index", "key", "status"] and header[-3:] == ["reason", "wall_time_s", "worker"]
+    assert "controller.boom.ap" in header and "tip_error_mm.max_distance" in header
+
+
 SWEEP_PROCESS = """
 import json, sys
 from cosim.sweep import run_sweep
@@ -302,56 +357,3 @@ def test_a_killed_sweep_resumes_with_the_rest(scenario, bundle, tmp_path, dask_s
         assert (row["design_index"], row["status"], row["reason"]) == (index, reference.status, reference.reason)
         assert row["parameters"] == reference.parameters
         assert same(without_timing(row["kpis"]), without_timing(reference.kpis)), row["design_index"]
-
-
-def test_a_directory_of_another_sweep_is_refused(scenario, tmp_path):
-    """Resuming into a directory whose runs came from another sweep file is an error, nothing run."""
-    out = tmp_path / "sweep"
-    with SweepStore(out / DATABASE) as store:
-        store.set_meta({"sweep_file": "another"})
-    with pytest.raises(ValueError, match="another sweep file"):
-        run_sweep(gains(1), scenario, out, {"sweep_file": "this one"}, workers=1, progress=False)
-    assert _count(out / DATABASE) == 0
-
-
-def test_excavator_sweep_runs_a_sweep_file_and_reports(tmp_path: Path, capfd):
-    """`excavator sweep` end to end: a 2 x 2 grid of a sweep file on two local workers, every run
-    in the database, runs.csv, the report with the best runs, and a bad sweep file refused in one
-    line before anything runs."""
-    (tmp_path / "short.toml").write_text(SHORT_LEVELING)
-    sweep_file = tmp_path / "grid.toml"
-    sweep_file.write_text("""
-[sweep]
-name = "tiny_grid"
-scenario = "short.toml"
-[design]
-kind = "grid"
-[[parameters]]
-name = "controller.boom.ap"
-values = [4.0, 6.0]
-[[parameters]]
-name = "valves.spool_overlap"
-values = [0.08, 0.12]
-[kpis]
-keep = ["tip_error_mm.max_distance"]
-rank_by = "tip_error_mm.max_distance"
-""")
-    out = tmp_path / "out"
-    result = subprocess.run([sys.executable, "-m", "cosim.cli", "sweep", str(sweep_file), "--out", str(out),
-                             "--workers", "2"], capture_output=True, text=True, cwd=ROOT, timeout=300)
-    assert result.returncode == 0, result.stderr
-    assert "4 points, 4 runs stored (0 failed)" in result.stdout
-    with SweepStore(out / DATABASE) as store:
-        rows = store.rows()
-    assert sorted(row["design_index"] for row in rows) == [0, 1, 2, 3] and {r["status"] for r in rows} == {"ok"}
-    overlaps = {row["parameters"]["valves.spool_overlap"] for row in rows}
-    assert overlaps == {0.08, 0.12}
-    best = (out / "best.md").read_text()
-    assert best.count("`excavator run ") == 4 and "--set controller.boom.ap=" in best
-    assert (out / "runs.csv").is_file() and (out / "figures" / "heatmap_tip_error_mm.max_distance.png").is_file()
-    sweep_file.write_text(sweep_file.read_text().replace("valves.spool_overlap", "valves.spool_overlapp"))
-    capfd.readouterr()
-    assert cli.main(["sweep", str(sweep_file), "--out", str(tmp_path / "b")]) == 2  # in this process
-    bad = capfd.readouterr().err
-    assert len(bad.strip().splitlines()) == 1
-    assert str(sweep_file) in bad and "did you mean" in bad and not (tmp_path / "b").exists()
