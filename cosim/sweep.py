@@ -173,8 +173,9 @@ def _local_cluster(factory, workers: int, start_method: str = "forkserver"):
 
 
 def _start_forkserver() -> None:
-    """This process's fork server, started now (with this thread's signal dispositions) if it is
-    not running: later clusters of this process fork from the same one."""
+    """This process's fork server, started now with SIGINT ignored if it is not running (its
+    children, the workers, keep that): later clusters of this process fork from the same one. From
+    the main thread (the one that may set a signal's handler)."""
     import multiprocessing
     import multiprocessing.forkserver
 
@@ -184,7 +185,11 @@ def _start_forkserver() -> None:
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"}):
         get_mp_context()  # distributed sets its preload list on the first call: ours replaces it
     multiprocessing.get_context("forkserver").set_forkserver_preload(FORKSERVER_PRELOAD)
-    multiprocessing.forkserver.ensure_running()
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _warm_up() -> None:

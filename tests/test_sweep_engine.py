@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import multiprocessing
 import os
 import signal
 import sqlite3
@@ -24,7 +25,6 @@ from cosim.project import ROOT
 from cosim.sweep import run_sweep
 from cosim.sweep_store import DATABASE, SweepStore
 
-DASK = Path(sys.executable).with_name("dask")
 TIMED = ("wall_time_s", "real_time_factor")  # the KPIs that differ between equal runs
 SHORT_LEVELING = """
 [scenario]
@@ -229,35 +229,58 @@ def _count(database: Path) -> int:
             return 0
 
 
-def _kill(process: subprocess.Popen) -> None:
-    if process.poll() is None:
+def _kill(process: multiprocessing.process.BaseProcess) -> None:
+    if process.is_alive():
         process.kill()
-    process.wait(timeout=30)
+    process.join(timeout=30)
+
+
+def _worker_process(address: str, name: str, directory: str) -> None:
+    """A single-threaded Dask worker without a nanny (as `dask worker --nthreads 1 --no-nanny`),
+    working in directory, until its scheduler closes or it is killed."""
+    import asyncio
+
+    from distributed import Worker
+
+    os.chdir(directory)
+    logging.getLogger("distributed").setLevel(logging.CRITICAL)  # a killed partner is the test's plan
+
+    async def serve() -> None:
+        async with Worker(address, nthreads=1, name=name) as worker:
+            await worker.finished()
+
+    asyncio.run(serve())
 
 
 @pytest.fixture
 def dask_cluster(tmp_path):
-    """A scheduler in this process (distributed is imported here already: a `dask scheduler`
-    process would import it again, 1.5 s of CPU) and two single-threaded workers, separate
-    processes on localhost (`dask worker`, no nanny: a killed one stays lost); yields the
-    scheduler's address and the worker processes."""
+    """A scheduler in this process and two single-threaded workers without a nanny (a killed one
+    stays lost), separate processes on localhost working in a directory of their own; yields the
+    scheduler's address and the worker processes. distributed is imported here already, and the
+    workers fork from the server that cosim.sweep's local clusters fork from (distributed and the
+    engine imported): a `dask scheduler` and two `dask worker` processes imported them again, about
+    6 s of CPU."""
     from distributed import Client, LocalCluster
 
-    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
-    common = dict(cwd=tmp_path, env=environment, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    from cosim.sweep import _start_forkserver
+
+    _start_forkserver()
+    context = multiprocessing.get_context("forkserver")
     with LocalCluster(n_workers=0, dashboard_address=None, scheduler_kwargs={"dashboard_address": ":0"},
                       silence_logs=logging.ERROR) as scheduler:
         address = scheduler.scheduler_address
-        workers = [subprocess.Popen([str(DASK), "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
-                                     "--name", f"worker-{i}"], **common)
+        workers = [context.Process(target=_worker_process, args=(address, f"worker-{i}", str(tmp_path)), daemon=True)
                    for i in range(2)]
         try:
+            for process in workers:
+                process.start()
             with Client(address, timeout=60) as client:
                 client.wait_for_workers(2, timeout=60)
             yield address, workers
         finally:
             for process in workers:
-                _kill(process)
+                if process.pid is not None:
+                    _kill(process)
 
 
 def test_a_lost_worker_loses_no_run(scenario, bundle, tmp_path, dask_cluster):
