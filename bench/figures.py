@@ -99,7 +99,7 @@ def per_figure(draw: Callable[[], object]) -> dict[str, tuple[float, float]]:
     the next) and written (likewise, from one written figure to the next)."""
     prepared: list[float] = []
     written: dict[str, float] = {}
-    ready, save = plots._ready, plots._save
+    ready, save = plots._ready, plots.save
     last = [time.process_time()]
 
     def lap() -> float:
@@ -116,12 +116,12 @@ def per_figure(draw: Callable[[], object]) -> dict[str, tuple[float, float]]:
         made = save(figure, path)
         written[path.stem] = lap()
         return made
-    plots._ready, plots._save = readying, saving
+    plots._ready, plots.save = readying, saving
     try:
         lap()
         draw()
     finally:
-        plots._ready, plots._save = ready, save
+        plots._ready, plots.save = ready, save
     return {name: (preparing, writing) for preparing, (name, writing) in zip(prepared, written.items())}
 
 

@@ -2,38 +2,26 @@
 Figs. 7-9), with the machine drawn at the first and last pose; and of a run.
 
 Each figure is drawn once, at the resolution it is written in, with its axes placed when it is
-made (fixed margins in inches): tight_layout measured every text by drawing the figure once more,
-and a figure made at another resolution than it was saved at laid out its text twice. Time series
-longer than four samples per pixel column are drawn through the samples that cover the same pixels
-(`envelope`). An axis makes only the ticks within its view (`InView`) and an x label goes where
-matplotlib's search put it (XLABEL_BELOW). A run's figures are prepared from the plan before the
+made (cosim.figure_canvas: fixed margins in inches, an axis makes only the ticks within its view,
+an x label goes where matplotlib's search put it). Time series longer than four samples per pixel
+column are drawn through the samples that cover the same pixels (`envelope`). A run's figures are prepared from the plan before the
 run's columns exist (`RunFigures`), so that the figure worker does that while the FMUs step.
 bench/figures.py measures all of it."""
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.text import Text
-from matplotlib.ticker import AutoLocator
-from matplotlib.transforms import ScaledTranslation
 from numpy.typing import NDArray
 
+from .figure_canvas import Margins, new_figure, save
 from .kinematics import Kinematics
 from .machine import CYLINDERS
 from .planning import Plan
-from .png import write_png
 
-DPI = 120  # the figures' resolution, dots per inch
-# An x axis's label, points below its axes: where matplotlib put it under tick labels of 10 pt
-# DejaVu Sans (tick 3.5 + pad 3.5 + the labels' line + label pad 4), for every axes of these
-# figures; placed there, the axis does not lay its tick labels out twice more to find it.
-XLABEL_BELOW = 21.0
 # Symbols in Unicode (DejaVu Sans has them), not mathtext: its parser takes 0.4 s to build in every
 # process that draws one.
 JOINT_LABELS = ("\u03b8\u2081 swing", "\u03b8\u2082 boom", "\u03b8\u2083 arm", "\u03b8\u2084 bucket")
@@ -41,18 +29,6 @@ ARM_LENGTH = "a\u2083"
 # Bodies as chains of pins, for drawing the attachment.
 BODIES = (("C", "B", "D", "F"), ("F", "E", "G"), ("G", "H", "K"), ("K", "J"), ("J", "L"), ("G", "L", "tip"))
 CYLINDER_PINS = (("A", "B"), ("D", "E"), ("H", "J"))
-
-
-@dataclass(frozen=True)
-class Margins:
-    """Where a figure's axes go, inches: the margins around the panels and the gaps between them
-    (room for the tick labels, the axis labels and the titles at the default font sizes)."""
-    left: float = 0.85
-    right: float = 0.25
-    bottom: float = 0.6
-    top: float = 0.4
-    width_gap: float = 0.85
-    height_gap: float = 0.6
 
 
 def envelope(x: NDArray[np.float64], y: NDArray[np.float64], columns: int
@@ -77,48 +53,6 @@ def _series(axis, x: NDArray[np.float64], y: NDArray[np.float64], *args, **kwarg
     axis.plot(*envelope(np.asarray(x), np.asarray(y), max(1, int(axis.bbox.width))), *args, **kwargs)
 
 
-def _figure(width: float, height: float, rows: int = 1, cols: int = 1, margins: Margins = Margins(),
-            **grid) -> tuple[Figure, np.ndarray]:
-    """A figure of rows x cols axes in fixed places (grid: height_ratios, sharex, sharey); titles at
-    the top of their axes (no search for tick labels above them: no axes here has any)."""
-    figure = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(figure)
-    ratios = grid.pop("height_ratios", None)
-    axes_width = (width - margins.left - margins.right - (cols - 1) * margins.width_gap) / cols
-    axes_height = (height - margins.bottom - margins.top - (rows - 1) * margins.height_gap) / rows
-    spec = figure.add_gridspec(rows, cols, left=margins.left / width, right=1.0 - margins.right / width,
-                               bottom=margins.bottom / height, top=1.0 - margins.top / height,
-                               wspace=margins.width_gap / axes_width, hspace=margins.height_gap / axes_height,
-                               height_ratios=ratios)
-    with matplotlib.rc_context({"axes.titley": 1.0}):  # a title's place fixed, not searched at every draw
-        axes = spec.subplots(squeeze=False, **grid)
-    below = ScaledTranslation(0.0, -XLABEL_BELOW / 72.0, figure.dpi_scale_trans)
-    for axis in axes.flat:
-        axis.xaxis.set_major_locator(InView())
-        axis.yaxis.set_major_locator(InView())
-        axis.xaxis.set_label_coords(0.5, 0.0, transform=axis.transAxes + below)
-    return figure, axes
-
-
-class InView(AutoLocator):
-    """matplotlib's default ticks, those within the view alone: AutoLocator gives one more on each
-    side, which the axis made, labelled and then did not draw."""
-
-    def __call__(self) -> np.ndarray:
-        ticks = np.asarray(super().__call__())
-        low, high = sorted(self.axis.get_view_interval())
-        slack = 1e-10 * (high - low)  # the axis draws a tick this close outside (transforms._interval_contains_close)
-        return ticks[(ticks >= low - slack) & (ticks <= high + slack)]
-
-
-def _save(figure: Figure, path: Path) -> Path:
-    """The figure drawn once on its Agg canvas and written as an RGB PNG (cosim.png: the background
-    is opaque, so the alpha channel carried nothing)."""
-    canvas = figure.canvas
-    canvas.draw()
-    return write_png(path, np.asarray(canvas.buffer_rgba()), DPI)
-
-
 def plan_figures(plan: Plan, kin: Kinematics, directory: Path, title: str) -> list[Path]:
     directory.mkdir(parents=True, exist_ok=True)
     return [
@@ -134,7 +68,7 @@ def _keypoint_lines(axis, plan: Plan) -> None:
 
 
 def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
-    figure, ((angles,), (arm,)) = _figure(8, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
+    figure, ((angles,), (arm,)) = new_figure(8, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
     for label, column in zip(JOINT_LABELS, (0, 1, 2, 4)):
         _series(angles, plan.time, np.degrees(plan.joints[:, column]), label=label)
     angles.set_ylabel("joint angle [deg]")
@@ -146,12 +80,12 @@ def _joint_angles(plan: Plan, path: Path, title: str) -> Path:
         axis.grid(True, alpha=0.3)
         _keypoint_lines(axis, plan)
     angles.set_title(f"{title}: joint angles")
-    return _save(figure, path)
+    return save(figure, path)
 
 
 def _cylinder_lengths(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
     lo, hi = kin.actuator_limits()
-    figure, axes = _figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
+    figure, axes = new_figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
     for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
         _series(axis, plan.time, plan.actuators[:, index] * 1000.0, color=f"C{index}")
         axis.axhspan(lo[index] * 1000.0, hi[index] * 1000.0, color="0.93", zorder=0, label="stroke")
@@ -164,11 +98,11 @@ def _cylinder_lengths(plan: Plan, kin: Kinematics, path: Path, title: str) -> Pa
     for axis in axes[1]:
         axis.set_xlabel("time [s]")
     figure.suptitle(f"{title}: cylinder lengths (pin to pin; grey band = stroke)")
-    return _save(figure, path)
+    return save(figure, path)
 
 
 def _tip_path(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
-    figure, ((axis,),) = _figure(9, 6)
+    figure, ((axis,),) = new_figure(9, 6)
     for index, shade in ((0, "0.55"), (len(plan.time) - 1, "0.2")):
         _draw_machine(axis, kin, plan.joints[index], shade, f"pose at t = {plan.time[index]:.1f} s")
     radius = np.hypot(plan.tip[:, 0], plan.tip[:, 1])
@@ -182,7 +116,7 @@ def _tip_path(plan: Plan, kin: Kinematics, path: Path, title: str) -> Path:
     axis.grid(True, alpha=0.3)
     axis.legend(loc="best", fontsize="small")
     axis.set_title(f"{title}: bucket tip path in the XZ plane")
-    return _save(figure, path)
+    return save(figure, path)
 
 
 def _draw_machine(axis, kin: Kinematics, q: np.ndarray, shade: str, label: str | None) -> None:
@@ -238,7 +172,7 @@ class RunFigures:
         for name in [name for name in self._prepared if name in names]:
             figure, finish = self._prepared.pop(name)
             finish(columns, ground)
-            written.append(_save(figure, directory / f"{name}.png"))
+            written.append(save(figure, directory / f"{name}.png"))
         return written
 
 
@@ -271,7 +205,7 @@ def _snapshots(plan: Plan, kin: Kinematics, title: str) -> tuple[Figure, Finish]
     count = len(times)
     cols = 4
     rows = (count + cols - 1) // cols
-    figure, axes = _figure(4 * cols, 3.2 * rows, rows, cols, Margins(left=0.75, bottom=0.5, top=0.6, width_gap=0.2,
+    figure, axes = new_figure(4 * cols, 3.2 * rows, rows, cols, Margins(left=0.75, bottom=0.5, top=0.6, width_gap=0.2,
                                                                         height_gap=0.35), sharex=True, sharey=True)
     for axis in axes.flat[:count]:
         axis.set_xlim(-500, 10000)
@@ -304,7 +238,7 @@ def _snapshots(plan: Plan, kin: Kinematics, title: str) -> tuple[Figure, Finish]
 
 
 def _run_tip_path(plan: Plan, title: str) -> tuple[Figure, Finish]:
-    figure, ((xz,), (error,)) = _figure(9, 7, 2, 1, height_ratios=(2, 1))
+    figure, ((xz,), (error,)) = new_figure(9, 7, 2, 1, height_ratios=(2, 1))
     xz.set_xlabel("x (radial, in the attachment plane) [mm]")
     xz.set_ylabel("z [mm]")
     xz.set_aspect("equal", adjustable="datalim")
@@ -331,7 +265,7 @@ def _run_tip_path(plan: Plan, title: str) -> tuple[Figure, Finish]:
 
 
 def _run_cylinders(plan: Plan, title: str) -> tuple[Figure, Finish]:
-    figure, axes = _figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
+    figure, axes = new_figure(9, 6, 2, 2, Margins(top=0.75, height_gap=0.45), sharex=True)
     for index, (axis, name) in enumerate(zip(axes.flat, CYLINDERS), start=1):
         _series(axis, plan.time, plan.actuators[:, index] * 1000.0, "--", color="0.4", label="reference")
         axis.set_title(f"{name} cylinder", fontsize="medium")
@@ -351,7 +285,7 @@ def _run_cylinders(plan: Plan, title: str) -> tuple[Figure, Finish]:
 
 def _run_joints(plan: Plan, title: str) -> tuple[Figure, Finish]:
     """The joint angles against the plan's (dashed), the telescope's a3 below."""
-    figure, ((angles,), (arm,)) = _figure(9, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
+    figure, ((angles,), (arm,)) = new_figure(9, 6, 2, 1, Margins(height_gap=0.25), sharex=True, height_ratios=(3, 1))
     names = ("theta1", "theta2", "theta3", "theta4")
     angles.set_ylabel("joint angle [deg]")
     arm.set_ylabel(f"{ARM_LENGTH} [mm]")
@@ -386,7 +320,7 @@ def _soil(title: str) -> tuple[Figure, Finish]:
 
 def _stacked(panels, title: str) -> tuple[Figure, Finish]:
     """Panels over a shared time axis; each panel: (y label, [(column, scale, legend label or None)])."""
-    figure, axes = _figure(8, 2.5 * len(panels), len(panels), 1, Margins(height_gap=0.2), sharex=True)
+    figure, axes = new_figure(8, 2.5 * len(panels), len(panels), 1, Margins(height_gap=0.2), sharex=True)
     for (axis,), (ylabel, curves) in zip(axes, panels):
         axis.set_ylabel(ylabel)
         axis.grid(True, alpha=0.3)
@@ -403,7 +337,7 @@ def _stacked(panels, title: str) -> tuple[Figure, Finish]:
 
 
 def _curves(names, scale: float, ylabel: str, title: str) -> tuple[Figure, Finish]:
-    figure, ((axis,),) = _figure(9, 5)
+    figure, ((axis,),) = new_figure(9, 5)
     axis.set_xlabel("time [s]")
     axis.set_ylabel(ylabel)
     axis.grid(True, alpha=0.3)
@@ -420,7 +354,7 @@ def reference_figure(time: np.ndarray, tip_distance_mm: np.ndarray, pressure_dif
                      path: Path, title: str) -> Path:
     """The co-simulation against its monolithic reference over time: the tip's distance and the
     largest port-pressure difference of any port (log scales: they span decades)."""
-    figure, ((tip,), (pressure,)) = _figure(9, 5.5, 2, 1, Margins(left=1.0, height_gap=0.2), sharex=True)
+    figure, ((tip,), (pressure,)) = new_figure(9, 5.5, 2, 1, Margins(left=1.0, height_gap=0.2), sharex=True)
     _series(tip, time, np.maximum(tip_distance_mm, 1e-6), color="tab:blue")
     tip.set_yscale("log")
     tip.set_ylabel("tip distance [mm]")
@@ -435,4 +369,4 @@ def reference_figure(time: np.ndarray, tip_distance_mm: np.ndarray, pressure_dif
         tip.annotate(name, (start, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
                      textcoords="offset points", fontsize="x-small", color="0.4")
     tip.set_title(f"{title}: co-simulation against the monolithic reference")
-    return _save(figure, path)
+    return save(figure, path)
