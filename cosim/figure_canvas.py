@@ -6,15 +6,17 @@ a margin depends on texts that vary (names, units, tick labels of the data), `te
 them with the canvas's renderer, without drawing."""
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.axis import Axis
+from matplotlib.backends.backend_agg import FigureCanvasAgg, RendererAgg
 from matplotlib.figure import Figure
 from matplotlib.font_manager import FontProperties
-from matplotlib.ticker import AutoLocator
+from matplotlib.ticker import AutoLocator, LogLocator
 from matplotlib.transforms import ScaledTranslation
 
 from .png import write_png
@@ -71,20 +73,51 @@ class InView(AutoLocator):
     side, which the axis made, labelled and then did not draw."""
 
     def __call__(self) -> np.ndarray:
-        ticks = np.asarray(super().__call__())
-        low, high = sorted(self.axis.get_view_interval())
-        slack = 1e-10 * (high - low)  # the axis draws a tick this close outside (transforms._interval_contains_close)
-        return ticks[(ticks >= low - slack) & (ticks <= high + slack)]
+        return _within_view(super().__call__(), self.axis)
 
 
-def text_size(figure: Figure, text: str, size: str | float = "medium") -> tuple[float, float]:
+class LogInView(LogLocator):
+    """A log axis's ticks (LogLocator's: subs="auto" for the minor ones), those within the view
+    alone: LogLocator gives every decade and its subdivisions about the view, two to three times
+    the ticks drawn."""
+
+    def __call__(self) -> np.ndarray:
+        return _within_view(super().__call__(), self.axis)
+
+
+def _within_view(ticks, axis: Axis) -> np.ndarray:
+    ticks = np.asarray(ticks)
+    low, high = sorted(axis.get_view_interval())
+    slack = 1e-10 * (high - low)  # the axis draws a tick this close outside (transforms._interval_contains_close)
+    return ticks[(ticks >= low - slack) & (ticks <= high + slack)]
+
+
+def refit(figure: Figure, axes: np.ndarray, margins: Margins, axes_width: float, axes_height: float) -> None:
+    """A figure of new_figure resized to its axes (rows x cols, all of one size) at these sizes and
+    margins, inches, and its axes moved there: for margins known once the axes hold their data."""
+    rows, cols = axes.shape
+    width, height = margins.figure_size(axes_width, axes_height, rows, cols)
+    figure.set_size_inches(width, height)
+    axes.flat[0].get_subplotspec().get_gridspec().update(
+        left=margins.left / width, right=1.0 - margins.right / width, bottom=margins.bottom / height,
+        top=1.0 - margins.top / height, wspace=margins.width_gap / axes_width, hspace=margins.height_gap / axes_height)
+    for axis in axes.flat:  # GridSpec.update moves the axes of pyplot's figures alone
+        axis.set_position(axis.get_subplotspec().get_position(figure))
+
+
+def text_size(text: str, size: str | float = "medium") -> tuple[float, float]:
     """(width, height) in inches of one line of text at a font size (points or "small", ...), as
-    the figure's canvas would draw it."""
+    an Agg canvas at DPI draws it (mathtext not parsed)."""
     if not text:
         return 0.0, 0.0
-    width, height, _ = figure.canvas.get_renderer().get_text_width_height_descent(
-        text, FontProperties(size=size), ismath=False)
+    width, height, _ = _measuring().get_text_width_height_descent(text, FontProperties(size=size), ismath=False)
     return width / DPI, height / DPI
+
+
+@functools.cache
+def _measuring() -> RendererAgg:
+    """A renderer to measure texts with: one pixel, DPI (the text's size is all it is asked)."""
+    return RendererAgg(1, 1, DPI)
 
 
 def save(figure: Figure, path: Path) -> Path:

@@ -1,27 +1,54 @@
 """Figures of a sweep (cosim.sweep_report): a KPI against each varied parameter, a KPI over a
-two-parameter grid, and the sensitivity indices; in the style of cosim.plots."""
+two-parameter grid, and the sensitivity indices; in the style of cosim.plots and laid out as it is
+(cosim.figure_canvas: drawn once, axes at fixed margins). The panels have a fixed size, made larger
+where a text of the sweep would not fit (a parameter's name under its panel, a KPI's along it, a
+grid's cell values); the margins are what the texts in them measure: tick labels of the data,
+parameter names (rotated under the sensitivity bars), the colour bar's labels, the titles."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.axis import Axis
+from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
+from matplotlib.transforms import blended_transform_factory
+from numpy.typing import NDArray
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.ticker import FuncFormatter  # noqa: E402
-from matplotlib.transforms import blended_transform_factory  # noqa: E402
-from numpy.typing import NDArray  # noqa: E402
+from .figure_canvas import XLABEL_BELOW, LogInView, Margins, new_figure, refit, save, text_size
 
-INDEX_LABELS = {"first_order": "first order $S_i$", "total_order": "total $S_{Ti}$", "spearman_rho": r"Spearman $\rho$"}
+INDEX_LABELS = {"first_order": "first order $S_i$", "total_order": "total $S_{Ti}$", "spearman_rho": "Spearman \u03c1"}
+PAD = 0.1  # inches: between a text and the figure's edge or the next text
+TICK_LABEL_OFFSET = (3.5 + 3.5) / 72.0  # inches from the axes to its tick labels: tick length and pad, default 3.5 pt
+LABEL_PAD = 4.0 / 72.0  # inches from the tick labels to the axis label (axes.labelpad)
+TITLE_PAD = 6.0 / 72.0  # inches from the axes to its title (axes.titlepad)
+XLABEL_SPACE = XLABEL_BELOW / 72.0  # inches from the axes to the top of its x label (cosim.figure_canvas)
+ROTATION = math.radians(30.0)  # the sensitivity figure's parameter names
 
 
-def _save(figure, path: Path) -> Path:
-    figure.tight_layout()
-    figure.savefig(path, dpi=120)
-    plt.close(figure)
-    return path
+def tick_label_width(axis: Axis, size: str | float = "medium") -> float:
+    """Inches: the widest of the major tick labels the axis will draw at its view and size in the
+    figure (its locator and formatter asked as a draw asks them; nothing drawn)."""
+    locations = axis.get_majorticklocs()
+    labels = axis.get_major_formatter().format_ticks(locations)
+    return max((text_size(label, size)[0] for label in labels), default=0.0)
+
+
+def _y_space(axis: Axis, label: str) -> float:
+    """Inches left of an axes for its y tick labels and its y label."""
+    return TICK_LABEL_OFFSET + tick_label_width(axis) + LABEL_PAD + text_size(label)[1]
+
+
+def _centred(margins: Margins, width: float, needed: float) -> Margins:
+    """margins with the panels centred in a figure widened to needed inches, if it is narrower."""
+    extra = max(0.0, needed - width) / 2.0
+    return dataclasses.replace(margins, left=margins.left + extra, right=margins.right + extra)
+
+
+def _suptitle(figure: Figure, title: str) -> None:
+    figure.suptitle(title, y=1.0 - PAD / figure.get_figheight())
 
 
 def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
@@ -30,7 +57,15 @@ def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
     the panel's lower edge."""
     columns = min(3, len(labels))
     rows = math.ceil(len(labels) / columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(4.2 * columns, 3.4 * rows), squeeze=False, sharey=True)
+    line = text_size(ylabel)[1]
+    width = max([3.3] + [text_size(label)[0] + PAD for label in labels])  # no x label wider than its panel
+    height = max(2.5, text_size(ylabel)[0] + PAD)  # nor the y label longer
+    title_line = text_size(title, "large")[1]
+    below = XLABEL_SPACE + line + PAD  # the x labels
+    margins = Margins(left=1.0, right=0.3, bottom=below, top=2 * PAD + title_line, width_gap=0.3,
+                      height_gap=below)
+    figure, axes = new_figure(*margins.figure_size(width, height, rows, columns), rows, columns, margins,
+                              sharey=True)
     good = ok & np.isfinite(y)
     for i, (axis, label) in enumerate(zip(axes.flat, labels)):
         axis.plot(x[good, i], y[good], "o", markersize=4, alpha=0.7, color="tab:blue", label="run")
@@ -40,6 +75,8 @@ def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
                       label="failed run")
         if logs[i]:
             axis.set_xscale("log")
+            axis.xaxis.set_major_locator(LogInView())
+            axis.xaxis.set_minor_locator(LogInView(subs="auto"))
             axis.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
             axis.xaxis.set_minor_formatter(FuncFormatter(_minor_label))
         axis.set_xlabel(label)
@@ -49,8 +86,15 @@ def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
     for axis in list(axes.flat)[len(labels):]:
         axis.set_visible(False)
     axes.flat[0].legend(loc="best", fontsize="small")
-    figure.suptitle(title)
-    return _save(figure, path)
+    shared = axes[0, 0].yaxis
+    left = _y_space(shared, ylabel) + PAD
+    offset = line if shared.get_major_formatter().get_offset() else 0.0  # "1e6" above the axes
+    margins = dataclasses.replace(margins, left=left, top=margins.top + offset, height_gap=margins.height_gap + offset)
+    margins = _centred(margins, margins.figure_size(width, height, rows, columns)[0],
+                       text_size(title, "large")[0] + 2 * PAD)
+    refit(figure, axes, margins, width, height)
+    _suptitle(figure, title)
+    return save(figure, path)
 
 
 def _minor_label(value: float, _position) -> str:
@@ -73,26 +117,51 @@ def grid_cells(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
     return first, second, cells, failed
 
 
+COLOUR_BAR_GAP, COLOUR_BAR_WIDTH = 0.25, 0.25  # inches right of the heat map
+
+
 def heat_map(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
              colour_label: str, path: Path, title: str) -> Path:
     """A KPI over a two-parameter grid, one cell per level pair, the value written in it; cells of
     failed or missing runs blank and marked."""
     first, second, cells, failed = grid_cells(x, y, ok)
-    figure, axis = plt.subplots(figsize=(7, 5.5))
+    texts = [["failed" if failed[i, j] else ("" if np.isnan(cells[i, j]) else f"{cells[i, j]:.3g}")
+              for j in range(cells.shape[1])] for i in range(cells.shape[0])]
+    first_ticks, second_ticks = [f"{v:.4g}" for v in first], [f"{v:.4g}" for v in second]
+    cell_width = max(text_size(text, "small")[0] for row in texts + [first_ticks] for text in row) + PAD
+    line = text_size(colour_label)[1]
+    width = max(4.6, len(first) * cell_width, text_size(title, "large")[0])  # the title not over the colour bar
+    height = max(4.2, len(second) * (text_size("0", "small")[1] + PAD), text_size(labels[1])[0] + PAD,
+                 text_size(colour_label)[0] + PAD)
+    left = TICK_LABEL_OFFSET + max(text_size(t)[0] for t in second_ticks) + LABEL_PAD + line + PAD
+    margins = Margins(left=left, right=2.0, bottom=XLABEL_SPACE + line + PAD,
+                      top=TITLE_PAD + text_size(title, "large")[1] + PAD)
+    figure, ((axis,),) = new_figure(*margins.figure_size(width, height), 1, 1, margins)
     image = axis.imshow(np.ma.masked_invalid(cells), origin="lower", aspect="auto", cmap="viridis")
-    figure.colorbar(image, ax=axis, label=colour_label)
+    bar = figure.colorbar(image, cax=figure.add_axes((0.0, 0.0, 0.1, height / figure.get_figheight())),
+                          label=colour_label)
     for i in range(cells.shape[0]):
         for j in range(cells.shape[1]):
-            text = "failed" if failed[i, j] else ("" if np.isnan(cells[i, j]) else f"{cells[i, j]:.3g}")
             bright = np.isfinite(cells[i, j]) and image.norm(cells[i, j]) > 0.6  # viridis turns yellow
-            axis.text(j, i, text, ha="center", va="center", fontsize="small",
+            axis.text(j, i, texts[i][j], ha="center", va="center", fontsize="small",
                       color="tab:red" if failed[i, j] else "black" if bright else "white")
-    axis.set_xticks(range(len(first)), [f"{v:.4g}" for v in first])
-    axis.set_yticks(range(len(second)), [f"{v:.4g}" for v in second])
+    axis.set_xticks(range(len(first)), first_ticks)
+    axis.set_yticks(range(len(second)), second_ticks)
     axis.set_xlabel(labels[0])
     axis.set_ylabel(labels[1])
     axis.set_title(title)
-    return _save(figure, path)
+    right = COLOUR_BAR_GAP + COLOUR_BAR_WIDTH + _y_space(bar.ax.yaxis, colour_label) + PAD
+    margins = dataclasses.replace(margins, right=right)
+    refit(figure, np.array([[axis]]), margins, width, height)
+    figure_width, figure_height = figure.get_size_inches()
+    bar.ax.set_position(((margins.left + width + COLOUR_BAR_GAP) / figure_width, margins.bottom / figure_height,
+                         COLOUR_BAR_WIDTH / figure_width, height / figure_height))
+    return save(figure, path)
+
+
+def _bars_view(count: int) -> tuple[float, float]:
+    """A sensitivity panel's x view: its bars, 0.8 wide at 0 to count - 1, with matplotlib's margins about them."""
+    return -0.6, count - 0.4
 
 
 def sensitivity_figure(table: list[tuple[str, str, str, float]], kpis: tuple[str, ...], names: tuple[str, ...],
@@ -103,14 +172,30 @@ def sensitivity_figure(table: list[tuple[str, str, str, float]], kpis: tuple[str
     values = {(kpi, name, kind): value for kpi, name, kind, value in table}
     columns = min(3, len(kpis))
     rows = math.ceil(len(kpis) / columns)
-    figure, axes = plt.subplots(rows, columns, figsize=(4.4 * columns, 3.2 * rows + 0.6), squeeze=False)
-    width = 0.8 / len(kinds)
+    kind_text = "Sobol' indices" if "first_order" in kinds else "Spearman rank correlations"
+    suptitle = f"{title}: {kind_text} of each KPI with each parameter"
+    name_sizes = [text_size(name, "small") for name in names]
+    name_height = max(h for _, h in name_sizes)
+    # each name's box, rotated, its top right corner at its tick
+    name_left = [w * math.cos(ROTATION) + h * math.sin(ROTATION) for w, h in name_sizes]
+    name_below = TICK_LABEL_OFFSET + max(w * math.sin(ROTATION) + h * math.cos(ROTATION) for w, h in name_sizes)
+    panel_title = TITLE_PAD + text_size("Ag", "medium")[1]
+    width = max([3.4, len(names) * (name_height / math.sin(ROTATION) + PAD)]  # names side by side, apart
+                + [text_size(kpi, "medium")[0] for kpi in kpis])
+    height = 2.4
+    margins = Margins(left=1.0, right=2 * PAD, bottom=name_below + PAD,
+                      top=2 * PAD + text_size(suptitle, "large")[1] + panel_title,
+                      height_gap=name_below + PAD + panel_title)
+    figure, axes = new_figure(*margins.figure_size(width, height, rows, columns), rows, columns, margins)
+    bar_width = 0.8 / len(kinds)
     place = np.arange(len(names))
     for axis, kpi in zip(axes.flat, kpis):
         for k, kind in enumerate(kinds):
             heights = [values.get((kpi, name, kind), np.nan) for name in names]
-            axis.bar(place + (k - (len(kinds) - 1) / 2) * width, heights, width, label=INDEX_LABELS.get(kind, kind))
+            axis.bar(place + (k - (len(kinds) - 1) / 2) * bar_width, heights, bar_width,
+                     label=INDEX_LABELS.get(kind, kind))
         axis.axhline(0.0, color="0.5", linewidth=0.8)
+        axis.set_xlim(*_bars_view(len(names)))  # every panel's, with or without bars
         axis.set_xticks(place, names, rotation=30, ha="right", fontsize="small")
         axis.set_ylabel("index [1]")
         axis.set_ylim(-1.05 if "spearman_rho" in kinds else min(0.0, axis.get_ylim()[0]), 1.05)
@@ -119,6 +204,13 @@ def sensitivity_figure(table: list[tuple[str, str, str, float]], kpis: tuple[str
     for axis in list(axes.flat)[len(kpis):]:
         axis.set_visible(False)
     axes.flat[0].legend(loc="best", fontsize="small")
-    kind_text = "Sobol' indices" if "first_order" in kinds else "Spearman rank correlations"
-    figure.suptitle(f"{title}: {kind_text} of each KPI with each parameter")
-    return _save(figure, path)
+    used = list(axes.flat)[:len(kpis)]
+    low, high = _bars_view(len(names))
+    overhang = max(left - width * (tick - low) / (high - low) for left, tick in zip(name_left, place))
+    beside = max([overhang] + [_y_space(axis.yaxis, "index [1]") for axis in used]) + PAD
+    margins = dataclasses.replace(margins, left=beside, width_gap=beside + PAD)  # apart from the panel before
+    margins = _centred(margins, margins.figure_size(width, height, rows, columns)[0],
+                       text_size(suptitle, "large")[0] + 2 * PAD)
+    refit(figure, axes, margins, width, height)
+    _suptitle(figure, suptitle)
+    return save(figure, path)

@@ -25,7 +25,6 @@ from .project import ROOT
 from .results import interrupts_held, remove_stale, replace_directory, staging_directory
 from .schema import InputError
 from .sweep_file import Sweep, kpi_unit, loads_sweep
-from .sweep_plots import heat_map, kpi_figure, sensitivity_figure
 from .sweep_store import DATABASE
 
 BEST = 10  # rows of best.md
@@ -164,7 +163,7 @@ def report(directory: Path) -> list[Path]:
             staging = staging_directory(directory / "report")
         figures = staging / "figures"
         figures.mkdir()
-        _figures(sweep, runs, table, figures)
+        write_figures(sweep, runs, table, figures)
         _write_sensitivity(staging / "sensitivity.csv", table)
         _write_best(staging / "best.md", sweep, runs)
         _write_summary(staging / "summary.md", sweep, runs, meta)
@@ -176,7 +175,11 @@ def report(directory: Path) -> list[Path]:
     return written
 
 
-def _figures(sweep: Sweep, runs: Runs, table: list[tuple[str, str, str, float]], figures: Path) -> None:
+def write_figures(sweep: Sweep, runs: Runs, table: list[tuple[str, str, str, float]], figures: Path) -> None:
+    """The report's figures into the directory figures: per KPI its figure against the parameters (and its
+    heat map, a grid of two), and the sensitivity indices'."""
+    from .sweep_plots import heat_map, kpi_figure, sensitivity_figure  # matplotlib's import: for figures alone
+
     labels = [_parameter_label(p.name, p.unit) for p in sweep.parameters]
     logs = [p.log for p in sweep.parameters]
     for k, kpi in enumerate(runs.kpis):
