@@ -51,24 +51,20 @@ def _suptitle(figure: Figure, title: str) -> None:
     figure.suptitle(title, y=1.0 - PAD / figure.get_figheight())
 
 
-def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
-               logs: list[bool], ylabel: str, path: Path, title: str) -> Path:
-    """One panel per parameter: the KPI of each ok run against it; failed runs as red crosses on
-    the panel's lower edge."""
+def kpi_figures(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
+                logs: list[bool], ylabels: list[str], paths: list[Path], titles: list[str]) -> list[Path]:
+    """Per KPI (the columns of y) a figure of one panel per parameter: the KPI of each ok run
+    against it; failed runs as red crosses on the panel's lower edge. One figure drawn for every
+    KPI in turn, its data, y label, title and margins replaced: the panels, their x axes and the
+    ticks made once (a new figure per KPI spent half its time making them again)."""
     columns = min(3, len(labels))
     rows = math.ceil(len(labels) / columns)
-    line = text_size(ylabel)[1]
     width = max([3.3] + [text_size(label)[0] + PAD for label in labels])  # no x label wider than its panel
-    height = max(2.5, text_size(ylabel)[0] + PAD)  # nor the y label longer
-    title_line = text_size(title, "large")[1]
-    below = XLABEL_SPACE + line + PAD  # the x labels
-    margins = Margins(left=1.0, right=0.3, bottom=below, top=2 * PAD + title_line, width_gap=0.3,
-                      height_gap=below)
-    figure, axes = new_figure(*margins.figure_size(width, height, rows, columns), rows, columns, margins,
-                              sharey=True)
-    good = ok & np.isfinite(y)
-    for i, (axis, label) in enumerate(zip(axes.flat, labels)):
-        axis.plot(x[good, i], y[good], "o", markersize=4, alpha=0.7, color="tab:blue", label="run")
+    figure, axes = new_figure(*Margins().figure_size(width, 2.5, rows, columns), rows, columns, sharey=True)
+    used = list(axes.flat)[:len(labels)]
+    runs = []
+    for i, (axis, label) in enumerate(zip(used, labels)):
+        runs.append(axis.plot([], [], "o", markersize=4, alpha=0.7, color="tab:blue", label="run")[0])
         if np.any(~ok):
             edge = blended_transform_factory(axis.transData, axis.transAxes)
             axis.plot(x[~ok, i], np.full(int((~ok).sum()), 0.02), "x", color="tab:red", transform=edge,
@@ -81,11 +77,32 @@ def kpi_figure(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
             axis.xaxis.set_minor_formatter(FuncFormatter(_minor_label))
         axis.set_xlabel(label)
         axis.grid(True, alpha=0.3)
-    for axis in axes[:, 0]:
-        axis.set_ylabel(ylabel)
     for axis in list(axes.flat)[len(labels):]:
         axis.set_visible(False)
-    axes.flat[0].legend(loc="best", fontsize="small")
+    used[0].legend(loc="best", fontsize="small")
+    written = []
+    for k, (ylabel, path, title) in enumerate(zip(ylabels, paths, titles)):
+        good = ok & np.isfinite(y[:, k])
+        for i, (axis, run) in enumerate(zip(used, runs)):
+            run.set_data(x[good, i], y[good, k])
+            axis.relim()
+        for axis in used:
+            axis.autoscale_view()
+        for axis in axes[:, 0]:
+            axis.set_ylabel(ylabel)
+        written.append(_kpi_layout(figure, axes, width, ylabel, title, path))
+    return written
+
+
+def _kpi_layout(figure: Figure, axes: np.ndarray, width: float, ylabel: str, title: str, path: Path) -> Path:
+    """The KPI figure's panels made as tall as its y label, its margins measured, and it written."""
+    rows, columns = axes.shape
+    line = text_size(ylabel)[1]
+    height = max(2.5, text_size(ylabel)[0] + PAD)  # no y label longer than its panel
+    below = XLABEL_SPACE + line + PAD  # the x labels
+    margins = Margins(left=1.0, right=0.3, bottom=below, top=2 * PAD + text_size(title, "large")[1], width_gap=0.3,
+                      height_gap=below)
+    refit(figure, axes, margins, width, height)  # the panels' size, which their ticks depend on
     shared = axes[0, 0].yaxis
     left = _y_space(shared, ylabel) + PAD
     offset = line if shared.get_major_formatter().get_offset() else 0.0  # "1e6" above the axes
@@ -120,43 +137,57 @@ def grid_cells(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bo
 COLOUR_BAR_GAP, COLOUR_BAR_WIDTH = 0.25, 0.25  # inches right of the heat map
 
 
-def heat_map(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
-             colour_label: str, path: Path, title: str) -> Path:
-    """A KPI over a two-parameter grid, one cell per level pair, the value written in it; cells of
-    failed or missing runs blank and marked."""
-    first, second, cells, failed = grid_cells(x, y, ok)
-    texts = [["failed" if failed[i, j] else ("" if np.isnan(cells[i, j]) else f"{cells[i, j]:.3g}")
-              for j in range(cells.shape[1])] for i in range(cells.shape[0])]
+def heat_maps(x: NDArray[np.float64], y: NDArray[np.float64], ok: NDArray[np.bool_], labels: list[str],
+              colour_labels: list[str], paths: list[Path], titles: list[str]) -> list[Path]:
+    """Per KPI (the columns of y) its heat map over a two-parameter grid, one cell per level pair,
+    the value written in it; cells of failed or missing runs blank and marked. One figure drawn
+    for every KPI in turn, its cells, texts, colour bar and margins replaced."""
+    first, second, cells, _ = grid_cells(x, y[:, 0], ok)  # the grid's levels, the same for every KPI
     first_ticks, second_ticks = [f"{v:.4g}" for v in first], [f"{v:.4g}" for v in second]
-    cell_width = max(text_size(text, "small")[0] for row in texts + [first_ticks] for text in row) + PAD
-    line = text_size(colour_label)[1]
-    width = max(4.6, len(first) * cell_width, text_size(title, "large")[0])  # the title not over the colour bar
-    height = max(4.2, len(second) * (text_size("0", "small")[1] + PAD), text_size(labels[1])[0] + PAD,
-                 text_size(colour_label)[0] + PAD)
-    left = TICK_LABEL_OFFSET + max(text_size(t)[0] for t in second_ticks) + LABEL_PAD + line + PAD
-    margins = Margins(left=left, right=2.0, bottom=XLABEL_SPACE + line + PAD,
-                      top=TITLE_PAD + text_size(title, "large")[1] + PAD)
-    figure, ((axis,),) = new_figure(*margins.figure_size(width, height), 1, 1, margins)
+    figure, ((axis,),) = new_figure(*Margins().figure_size(4.6, 4.2), 1, 1)
     image = axis.imshow(np.ma.masked_invalid(cells), origin="lower", aspect="auto", cmap="viridis")
-    bar = figure.colorbar(image, cax=figure.add_axes((0.0, 0.0, 0.1, height / figure.get_figheight())),
-                          label=colour_label)
-    for i in range(cells.shape[0]):
-        for j in range(cells.shape[1]):
-            bright = np.isfinite(cells[i, j]) and image.norm(cells[i, j]) > 0.6  # viridis turns yellow
-            axis.text(j, i, texts[i][j], ha="center", va="center", fontsize="small",
-                      color="tab:red" if failed[i, j] else "black" if bright else "white")
+    bar = figure.colorbar(image, cax=figure.add_axes((0.0, 0.0, 0.1, 0.5)))
+    texts = [[axis.text(j, i, "", ha="center", va="center", fontsize="small") for j in range(len(first))]
+             for i in range(len(second))]
     axis.set_xticks(range(len(first)), first_ticks)
     axis.set_yticks(range(len(second)), second_ticks)
     axis.set_xlabel(labels[0])
     axis.set_ylabel(labels[1])
-    axis.set_title(title)
-    right = COLOUR_BAR_GAP + COLOUR_BAR_WIDTH + _y_space(bar.ax.yaxis, colour_label) + PAD
-    margins = dataclasses.replace(margins, right=right)
+    written = []
+    for k, (colour_label, path, title) in enumerate(zip(colour_labels, paths, titles)):
+        _, _, cells, failed = grid_cells(x, y[:, k], ok)
+        image.set_data(np.ma.masked_invalid(cells))
+        image.autoscale()
+        bar.set_label(colour_label)
+        axis.set_title(title)
+        shown = [["failed" if failed[i, j] else ("" if np.isnan(cells[i, j]) else f"{cells[i, j]:.3g}")
+                  for j in range(cells.shape[1])] for i in range(cells.shape[0])]
+        for i in range(cells.shape[0]):
+            for j in range(cells.shape[1]):
+                bright = np.isfinite(cells[i, j]) and image.norm(cells[i, j]) > 0.6  # viridis turns yellow
+                texts[i][j].set_text(shown[i][j])
+                texts[i][j].set_color("tab:red" if failed[i, j] else "black" if bright else "white")
+        cell_width = max(text_size(text, "small")[0] for row in shown + [first_ticks] for text in row) + PAD
+        line = text_size(colour_label)[1]
+        width = max(4.6, len(first) * cell_width, text_size(title, "large")[0])  # the title not over the colour bar
+        height = max(4.2, len(second) * (text_size("0", "small")[1] + PAD), text_size(labels[1])[0] + PAD,
+                     text_size(colour_label)[0] + PAD)
+        left = TICK_LABEL_OFFSET + max(text_size(t)[0] for t in second_ticks) + LABEL_PAD + line + PAD
+        margins = Margins(left=left, right=2.0, bottom=XLABEL_SPACE + line + PAD,
+                          top=TITLE_PAD + text_size(title, "large")[1] + PAD)
+        _place_colour_bar(figure, axis, bar.ax, margins, width, height)  # its height, which its ticks depend on
+        right = COLOUR_BAR_GAP + COLOUR_BAR_WIDTH + _y_space(bar.ax.yaxis, colour_label) + PAD
+        _place_colour_bar(figure, axis, bar.ax, dataclasses.replace(margins, right=right), width, height)
+        written.append(save(figure, path))
+    return written
+
+
+def _place_colour_bar(figure: Figure, axis, bar, margins: Margins, width: float, height: float) -> None:
+    """The heat map's axes (width x height inches) at these margins, its colour bar right of it."""
     refit(figure, np.array([[axis]]), margins, width, height)
     figure_width, figure_height = figure.get_size_inches()
-    bar.ax.set_position(((margins.left + width + COLOUR_BAR_GAP) / figure_width, margins.bottom / figure_height,
-                         COLOUR_BAR_WIDTH / figure_width, height / figure_height))
-    return save(figure, path)
+    bar.set_position(((margins.left + width + COLOUR_BAR_GAP) / figure_width, margins.bottom / figure_height,
+                      COLOUR_BAR_WIDTH / figure_width, height / figure_height))
 
 
 def _bars_view(count: int) -> tuple[float, float]:

@@ -178,18 +178,20 @@ def report(directory: Path) -> list[Path]:
 def write_figures(sweep: Sweep, runs: Runs, table: list[tuple[str, str, str, float]], figures: Path) -> None:
     """The report's figures into the directory figures: per KPI its figure against the parameters (and its
     heat map, a grid of two), and the sensitivity indices'."""
-    from .sweep_plots import heat_map, kpi_figure, sensitivity_figure  # matplotlib's import: for figures alone
+    if not runs.kpis:
+        return
+    from .sweep_plots import heat_maps, kpi_figures, sensitivity_figure  # matplotlib's import: for figures alone
 
     labels = [_parameter_label(p.name, p.unit) for p in sweep.parameters]
     logs = [p.log for p in sweep.parameters]
-    for k, kpi in enumerate(runs.kpis):
-        kpi_figure(runs.x, runs.y[:, k], runs.ok, labels, logs, f"{kpi} [{kpi_unit(kpi)}]",
-                   figures / f"kpi_{_file_name(kpi)}.png", f"{sweep.name}: {kpi}")
-        if sweep.kind == "grid" and len(sweep.parameters) == 2:
-            heat_map(runs.x, runs.y[:, k], runs.ok, labels, f"{kpi} [{kpi_unit(kpi)}]",
-                     figures / f"heatmap_{_file_name(kpi)}.png", f"{sweep.name}: {kpi}")
-    if runs.kpis:
-        sensitivity_figure(table, runs.kpis, sweep.names, figures / "sensitivity.png", sweep.name)
+    units = [f"{kpi} [{kpi_unit(kpi)}]" for kpi in runs.kpis]
+    titles = [f"{sweep.name}: {kpi}" for kpi in runs.kpis]
+    kpi_figures(runs.x, runs.y, runs.ok, labels, logs, units, [figures / f"kpi_{_file_name(k)}.png" for k in runs.kpis],
+                titles)
+    if sweep.kind == "grid" and len(sweep.parameters) == 2:
+        heat_maps(runs.x, runs.y, runs.ok, labels, units, [figures / f"heatmap_{_file_name(k)}.png" for k in runs.kpis],
+                  titles)
+    sensitivity_figure(table, runs.kpis, sweep.names, figures / "sensitivity.png", sweep.name)
 
 
 def _write_sensitivity(path: Path, table: list[tuple[str, str, str, float]]) -> None:
