@@ -19,13 +19,15 @@ from numpy.typing import NDArray
 
 from .figure_canvas import XLABEL_BELOW, LogInView, Margins, new_figure, refit, save, text_size
 
+# rho in Unicode, as the symbols of cosim.plots (mathtext's parser takes 0.4 s to build in a process);
+# Unicode has no subscript T for S_Ti
 INDEX_LABELS = {"first_order": "first order $S_i$", "total_order": "total $S_{Ti}$", "spearman_rho": "Spearman \u03c1"}
 PAD = 0.1  # inches: between a text and the figure's edge or the next text
 TICK_LABEL_OFFSET = (3.5 + 3.5) / 72.0  # inches from the axes to its tick labels: tick length and pad, default 3.5 pt
 LABEL_PAD = 4.0 / 72.0  # inches from the tick labels to the axis label (axes.labelpad)
 TITLE_PAD = 6.0 / 72.0  # inches from the axes to its title (axes.titlepad)
 XLABEL_SPACE = XLABEL_BELOW / 72.0  # inches from the axes to the top of its x label (cosim.figure_canvas)
-ROTATION = math.radians(30.0)  # the sensitivity figure's parameter names
+NAME_ROTATION = 30.0  # degrees: the sensitivity figure's parameter names under its bars
 
 
 def tick_label_width(axis: Axis, size: str | float = "medium") -> float:
@@ -208,10 +210,11 @@ def sensitivity_figure(table: list[tuple[str, str, str, float]], kpis: tuple[str
     name_sizes = [text_size(name, "small") for name in names]
     name_height = max(h for _, h in name_sizes)
     # each name's box, rotated, its top right corner at its tick
-    name_left = [w * math.cos(ROTATION) + h * math.sin(ROTATION) for w, h in name_sizes]
-    name_below = TICK_LABEL_OFFSET + max(w * math.sin(ROTATION) + h * math.cos(ROTATION) for w, h in name_sizes)
+    cos, sin = math.cos(math.radians(NAME_ROTATION)), math.sin(math.radians(NAME_ROTATION))
+    name_left = [w * cos + h * sin for w, h in name_sizes]
+    name_below = TICK_LABEL_OFFSET + max(w * sin + h * cos for w, h in name_sizes)
     panel_title = TITLE_PAD + text_size("Ag", "medium")[1]
-    width = max([3.4, len(names) * (name_height / math.sin(ROTATION) + PAD)]  # names side by side, apart
+    width = max([3.4, len(names) * (name_height / sin + PAD)]  # names side by side, apart
                 + [text_size(kpi, "medium")[0] for kpi in kpis])
     height = 2.4
     margins = Margins(left=1.0, right=2 * PAD, bottom=name_below + PAD,
@@ -227,7 +230,7 @@ def sensitivity_figure(table: list[tuple[str, str, str, float]], kpis: tuple[str
                      label=INDEX_LABELS.get(kind, kind))
         axis.axhline(0.0, color="0.5", linewidth=0.8)
         axis.set_xlim(*_bars_view(len(names)))  # every panel's, with or without bars
-        axis.set_xticks(place, names, rotation=30, ha="right", fontsize="small")
+        axis.set_xticks(place, names, rotation=NAME_ROTATION, ha="right", fontsize="small")
         axis.set_ylabel("index [1]")
         axis.set_ylim(-1.05 if "spearman_rho" in kinds else min(0.0, axis.get_ylim()[0]), 1.05)
         axis.set_title(kpi, fontsize="medium")
