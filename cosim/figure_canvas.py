@@ -105,9 +105,11 @@ def refit(figure: Figure, axes: np.ndarray, margins: Margins, axes_width: float,
         axis.set_position(axis.get_subplotspec().get_position(figure))
 
 
+@functools.lru_cache(maxsize=4096)
 def text_size(text: str, size: str | float = "medium") -> tuple[float, float]:
     """(width, height) in inches of one line of text at a font size (points or "small", ...), as
-    an Agg canvas at DPI draws it (mathtext not parsed)."""
+    an Agg canvas at DPI draws it (mathtext not parsed). Kept: a sweep's figures measure the same
+    names, labels and tick labels for every KPI (a layout takes about 1 ms)."""
     if not text:
         return 0.0, 0.0
     width, height, _ = _measuring().get_text_width_height_descent(text, FontProperties(size=size), ismath=False)
