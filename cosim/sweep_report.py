@@ -25,7 +25,6 @@ from .project import ROOT
 from .results import interrupts_held, remove_stale, replace_directory, staging_directory
 from .schema import InputError
 from .sweep_file import Sweep, kpi_unit, loads_sweep
-from .sweep_plots import heat_map, kpi_figure, sensitivity_figure
 from .sweep_store import DATABASE
 
 BEST = 10  # rows of best.md
@@ -164,7 +163,7 @@ def report(directory: Path) -> list[Path]:
             staging = staging_directory(directory / "report")
         figures = staging / "figures"
         figures.mkdir()
-        _figures(sweep, runs, table, figures)
+        write_figures(sweep, runs, table, figures)
         _write_sensitivity(staging / "sensitivity.csv", table)
         _write_best(staging / "best.md", sweep, runs)
         _write_summary(staging / "summary.md", sweep, runs, meta)
@@ -176,17 +175,23 @@ def report(directory: Path) -> list[Path]:
     return written
 
 
-def _figures(sweep: Sweep, runs: Runs, table: list[tuple[str, str, str, float]], figures: Path) -> None:
+def write_figures(sweep: Sweep, runs: Runs, table: list[tuple[str, str, str, float]], figures: Path) -> None:
+    """The report's figures into the directory figures: per KPI its figure against the parameters (and its
+    heat map, a grid of two), and the sensitivity indices'."""
+    if not runs.kpis:
+        return
+    from .sweep_plots import heat_maps, kpi_figures, sensitivity_figure  # matplotlib's import: for figures alone
+
     labels = [_parameter_label(p.name, p.unit) for p in sweep.parameters]
     logs = [p.log for p in sweep.parameters]
-    for k, kpi in enumerate(runs.kpis):
-        kpi_figure(runs.x, runs.y[:, k], runs.ok, labels, logs, f"{kpi} [{kpi_unit(kpi)}]",
-                   figures / f"kpi_{_file_name(kpi)}.png", f"{sweep.name}: {kpi}")
-        if sweep.kind == "grid" and len(sweep.parameters) == 2:
-            heat_map(runs.x, runs.y[:, k], runs.ok, labels, f"{kpi} [{kpi_unit(kpi)}]",
-                     figures / f"heatmap_{_file_name(kpi)}.png", f"{sweep.name}: {kpi}")
-    if runs.kpis:
-        sensitivity_figure(table, runs.kpis, sweep.names, figures / "sensitivity.png", sweep.name)
+    units = [f"{kpi} [{kpi_unit(kpi)}]" for kpi in runs.kpis]
+    titles = [f"{sweep.name}: {kpi}" for kpi in runs.kpis]
+    kpi_figures(runs.x, runs.y, runs.ok, labels, logs, units, [figures / f"kpi_{_file_name(k)}.png" for k in runs.kpis],
+                titles)
+    if sweep.kind == "grid" and len(sweep.parameters) == 2:
+        heat_maps(runs.x, runs.y, runs.ok, labels, units, [figures / f"heatmap_{_file_name(k)}.png" for k in runs.kpis],
+                  titles)
+    sensitivity_figure(table, runs.kpis, sweep.names, figures / "sensitivity.png", sweep.name)
 
 
 def _write_sensitivity(path: Path, table: list[tuple[str, str, str, float]]) -> None:
