@@ -60,8 +60,8 @@ class Component:
         its binary for this platform and its resources (not its sources, documentation and other
         platforms' binaries: a third of the time to unpack all of them)."""
         binaries = f"binaries/{platform_tuple if self.description.fmiVersion.startswith('3') else platform}/"
-        return Path(extract(str(self.source), directory,
-                            include=lambda name: name == "modelDescription.xml" or name.startswith((binaries, "resources/"))))
+        needed = ("modelDescription.xml", binaries, "resources/")
+        return Path(extract(str(self.source), directory, include=lambda name: name.startswith(needed)))
 
 
 @dataclass(frozen=True)

@@ -232,7 +232,8 @@ def run_me_reference(run: Run, rtol: float = 1e-10) -> np.ndarray:
     # (prototypes of its own on the loaded binary): FMPy's wrappers (a list and a ctypes array per
     # call) were two thirds of a run's time, and a ctypes pointer made per call half the rest
     component = model.component
-    binary = ctypes.CDLL(str(Path(model.unzipDirectory) / "binaries" / platform / f"{model.modelIdentifier}{sharedLibraryExtension}"))
+    binaries = Path(model.unzipDirectory) / "binaries" / platform
+    binary = ctypes.CDLL(str(binaries / f"{model.modelIdentifier}{sharedLibraryExtension}"))
     address, size = ctypes.c_void_p, ctypes.c_size_t
     prototypes = {"fmi2SetTime": [address, ctypes.c_double], "fmi2SetContinuousStates": [address, address, size],
                   "fmi2SetReal": [address, address, size, address], "fmi2GetDerivatives": [address, address, size]}
